@@ -1,0 +1,45 @@
+"""Hand-written swing policies: a non-learning baseline and proof that the controller walks.
+
+A foot placement from velocity alone falls within seconds from the standing start (SPEC §2).
+This one predicts the hip speed at touch-down with a linear inverted pendulum from the
+stride-start state, then places the foot by that prediction.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from mjxbiped import kinematics as kin
+from mjxbiped.controller import Gains, StrideObs, Task
+from mjxbiped.robots import Geometry
+
+# (a, b) of x_f = a v̂ + b (v̂ − ẋ_d) per robot; SPEC §2's values that walked.
+LIP_COEFFS = {"spring_flamingo": (0.28, 0.10), "m2": (0.186, 0.084)}
+FOOT_X_RANGE = (0.0, 0.2)  # m; the S1 action range of Table II
+
+
+class LipParams(NamedTuple):
+  a: jax.Array
+  b: jax.Array
+  omega: jax.Array  # sqrt(g / desired hip height)
+  horizon: jax.Array  # predicted time from stride start to touch-down (s)
+  desired_speed: jax.Array
+
+
+def lip_params(robot: str, g: Geometry, gains: Gains, task: Task) -> LipParams:
+  a, b = LIP_COEFFS[robot]
+  f = lambda v: jnp.asarray(v, jnp.float32)
+  return LipParams(a=f(a), b=f(b), omega=jnp.sqrt(kin.G / g.hip_height),
+                   horizon=task.swing_time + gains.lift / gains.v_descend + gains.handover,
+                   desired_speed=task.desired_speed)
+
+
+def lip_foot_placement(p: LipParams, obs: StrideObs) -> jax.Array:
+  """Swing-foot end x relative to the hip (S1 action) from the LIP-predicted touch-down speed."""
+  x0 = -obs.x_ha  # hip relative to the stance ankle
+  wt = p.omega * p.horizon
+  v_hat = obs.speed * jnp.cosh(wt) + x0 * p.omega * jnp.sinh(wt)
+  return jnp.clip(p.a * v_hat + p.b * (v_hat - p.desired_speed), *FOOT_X_RANGE)

@@ -1,0 +1,215 @@
+"""Robot descriptions (paper Tables V and VI) → compiled MuJoCo models → one batched mjx.Model.
+
+A robot is a `RobotParams` (masses, inertias, lengths, plus mass and length scale factors).
+`build_model` adds its body tree to `assets/scene.xml` through MjSpec and lets the MuJoCo
+compiler derive everything else, so each variant is a properly compiled model (editing
+`body_mass` of a compiled model would leave `body_subtreemass`, `dof_invweight0`, ... stale).
+`stack_models` turns compiled variants into one batched `mjx.Model` for `vmap`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+SCENE = pathlib.Path(__file__).resolve().parent.parent / "assets" / "scene.xml"
+
+# Choices the paper leaves open, in one place, each with its reason (SPEC §1).
+BODY_COM_ABOVE_HIP = 0.20  # m; IHMC's Spring Flamingo value; the paper gives none, used for both robots.
+THIGH_COM_FRACTION = 0.5  # of thigh length below the hip: mid-length, the neutral choice.
+SHIN_COM_FRACTION = 0.5  # of shin length below the knee: mid-length, the neutral choice.
+ANKLE_FROM_HEEL = 0.25  # of foot length: IHMC's heel 0.25 behind / toe 0.75 ahead of the ankle.
+FOOT_COM_HEIGHT = 0.5  # of ankle height below the ankle, at mid-foot: a foot is a plate below the ankle.
+KNEE_RANGE = (0.0, 2.6)  # rad; knee may not hyper-extend (positive = flexed, knee ahead of the leg).
+CONTACT_RADIUS = 0.01  # m; heel and toe spheres, the robots' heel/toe contact sensors.
+FRICTION = 1.0  # sliding friction of foot spheres on the floor; a dry floor.
+SOLREF = (0.02, 1.0)  # MuJoCo's default soft contact: 20 ms time constant, critically damped.
+# Only the pitch inertia matters in the plane; the other two axes copy it so the compiler's
+# triangle inequality holds for any scaling.
+# Mass scale multiplies every link's mass and inertia; length scale multiplies every length
+# (links, foot, ankle height, COM offsets, desired hip height) and inertias by its square.
+
+JOINTS = ("root_x", "root_z", "root_pitch", "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle")
+LEGS = ("r", "l")
+ACTUATORS = tuple(f"{leg}_{j}" for leg in LEGS for j in ("hip", "knee", "ankle"))
+CONTACT_GEOMS = tuple(f"{leg}_{end}" for leg in LEGS for end in ("heel", "toe"))
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotParams:
+  """Physical description of one planar biped (units: kg, m, kg m²)."""
+
+  name: str
+  body_mass: float
+  thigh_mass: float
+  shin_mass: float
+  foot_mass: float
+  body_inertia: float
+  thigh_inertia: float
+  shin_inertia: float
+  foot_inertia: float
+  thigh_length: float
+  shin_length: float
+  ankle_height: float
+  foot_length: float
+  desired_hip_height: float
+  mass_scale: float = 1.0
+  length_scale: float = 1.0
+
+  def __post_init__(self):
+    for f in dataclasses.fields(self):
+      if f.name == "name":
+        continue
+      v = getattr(self, f.name)
+      if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+        raise ValueError(f"robot {self.name!r}: {f.name} must be a positive finite number, got {v!r}")
+    if self.desired_hip_height * 1.0 >= self.ankle_height + self.thigh_length + self.shin_length:
+      raise ValueError(
+          f"robot {self.name!r}: desired_hip_height {self.desired_hip_height} is out of the leg's reach "
+          f"(ankle_height + thigh_length + shin_length = "
+          f"{self.ankle_height + self.thigh_length + self.shin_length:.3f})")
+
+  def scaled(self, mass_scale: float = 1.0, length_scale: float = 1.0) -> "RobotParams":
+    return dataclasses.replace(self, mass_scale=mass_scale, length_scale=length_scale)
+
+
+ROBOTS = {
+    # Table V. Total mass 12.04 kg = body + 2 × (thigh + shin + foot).
+    "spring_flamingo": RobotParams(
+        name="spring_flamingo", body_mass=10.00, thigh_mass=0.46, shin_mass=0.31, foot_mass=0.25,
+        body_inertia=0.100, thigh_inertia=0.0125, shin_inertia=0.00949, foot_inertia=0.00134,
+        thigh_length=0.42, shin_length=0.42, ankle_height=0.04, foot_length=0.15,
+        desired_hip_height=0.74),
+    # Table VI, pitch (y) axis. Total mass 25.00 kg.
+    "m2": RobotParams(
+        name="m2", body_mass=12.82, thigh_mass=2.74, shin_mass=2.69, foot_mass=0.66,
+        body_inertia=0.230, thigh_inertia=0.0443, shin_inertia=0.0542, foot_inertia=0.00152,
+        thigh_length=0.432, shin_length=0.432, ankle_height=0.0764, foot_length=0.20,
+        desired_hip_height=0.84),
+}
+
+
+def get_robot(name: str, mass_scale: float = 1.0, length_scale: float = 1.0) -> RobotParams:
+  """The named robot at the given scales; refuses unknown names and non-positive scales."""
+  if name not in ROBOTS:
+    raise ValueError(f"robot: unknown robot {name!r}; known: {', '.join(ROBOTS)}")
+  for field, v in (("mass_scale", mass_scale), ("length_scale", length_scale)):
+    if not math.isfinite(v) or v <= 0:
+      raise ValueError(f"{field} must be positive, got {v}")
+  return ROBOTS[name].scaled(mass_scale, length_scale)
+
+
+class Geometry(NamedTuple):
+  """What the controller knows of one (scaled) robot, as array leaves so variants vmap.
+
+  Lengths in m, masses in kg. x is forward, z up; offsets are from each link's proximal joint.
+  """
+
+  thigh: jax.Array  # hip → knee
+  shin: jax.Array  # knee → ankle
+  ankle_height: jax.Array  # ankle axis → sole
+  heel: jax.Array  # ankle → heel, horizontal (l_ah-x of eq. 6)
+  toe: jax.Array  # ankle → toe, horizontal (l_at-x of eq. 5)
+  body_com: jax.Array  # hip → body COM, along the body's up axis
+  thigh_com: jax.Array  # hip → thigh COM, along the thigh
+  shin_com: jax.Array  # knee → shin COM, along the shin
+  foot_com: jax.Array  # (x, z) of the foot COM in the foot frame
+  masses: jax.Array  # body, thigh, shin, foot
+  total_mass: jax.Array
+  hip_height: jax.Array  # desired hip height
+
+
+def geometry(p: RobotParams, xp=jnp) -> Geometry:
+  """The scaled geometry of `p` (float32 for the controller; `xp=np` gives float64)."""
+  s, m = p.length_scale, p.mass_scale
+  foot = p.foot_length * s
+  heel = ANKLE_FROM_HEEL * foot
+  f32 = lambda v: xp.asarray(v, xp.float32 if xp is jnp else xp.float64)
+  masses = np.array([p.body_mass, p.thigh_mass, p.shin_mass, p.foot_mass]) * m
+  return Geometry(
+      thigh=f32(p.thigh_length * s), shin=f32(p.shin_length * s), ankle_height=f32(p.ankle_height * s),
+      heel=f32(heel), toe=f32(foot - heel), body_com=f32(BODY_COM_ABOVE_HIP * s),
+      thigh_com=f32(THIGH_COM_FRACTION * p.thigh_length * s),
+      shin_com=f32(SHIN_COM_FRACTION * p.shin_length * s),
+      foot_com=f32([foot / 2 - heel, -FOOT_COM_HEIGHT * p.ankle_height * s]),
+      masses=f32(masses), total_mass=f32(masses[0] + 2 * masses[1:].sum()),
+      hip_height=f32(p.desired_hip_height * s))
+
+
+def build_model(p: RobotParams) -> mujoco.MjModel:
+  """Compiles robot `p` into the scene: planar base (slide x, slide z, hinge pitch), two legs."""
+  g = geometry(p, xp=np)
+  inertia_scale = p.mass_scale * p.length_scale**2
+  spec = mujoco.MjSpec.from_file(str(SCENE))
+  spec.modelname = f"{p.name}_m{p.mass_scale:g}_l{p.length_scale:g}"
+  spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+
+  def set_inertial(body, mass, inertia, ipos):
+    body.mass = float(mass)
+    body.inertia = [inertia * inertia_scale] * 3
+    body.ipos = [float(ipos[0]), 0.0, float(ipos[1])]
+    body.explicitinertial = True
+
+  def visual(body, fromto, size, rgba):
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=fromto, size=[size, 0, 0],
+                  contype=0, conaffinity=0, rgba=rgba, mass=0)
+
+  torso = spec.worldbody.add_body(name="torso")
+  set_inertial(torso, g.masses[0], p.body_inertia, (0.0, g.body_com))
+  torso.add_joint(name="root_x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
+  torso.add_joint(name="root_z", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+  torso.add_joint(name="root_pitch", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
+  visual(torso, [0, 0, 0, 0, 0, 2 * g.body_com], 0.04 * p.length_scale, [0.7, 0.7, 0.7, 1])
+  torso.add_site(name="hip", pos=[0, 0, 0])
+  for leg, y, rgba in (("r", -0.05, [0.8, 0.3, 0.3, 1]), ("l", 0.05, [0.3, 0.5, 0.8, 1])):
+    thigh = torso.add_body(name=f"{leg}_thigh", pos=[0, y, 0])
+    set_inertial(thigh, g.masses[1], p.thigh_inertia, (0.0, -g.thigh_com))
+    thigh.add_joint(name=f"{leg}_hip", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
+    visual(thigh, [0, 0, 0, 0, 0, -g.thigh], 0.02, rgba)
+    shin = thigh.add_body(name=f"{leg}_shin", pos=[0, 0, -g.thigh])
+    set_inertial(shin, g.masses[2], p.shin_inertia, (0.0, -g.shin_com))
+    shin.add_joint(name=f"{leg}_knee", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
+                   limited=mujoco.mjtLimited.mjLIMITED_TRUE, range=list(KNEE_RANGE))
+    visual(shin, [0, 0, 0, 0, 0, -g.shin], 0.018, rgba)
+    foot = shin.add_body(name=f"{leg}_foot", pos=[0, 0, -g.shin])
+    set_inertial(foot, g.masses[3], p.foot_inertia, g.foot_com)
+    foot.add_joint(name=f"{leg}_ankle", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
+    z = -g.ankle_height + CONTACT_RADIUS
+    visual(foot, [0, 0, 0, -g.heel, 0, z], 0.01, rgba)
+    visual(foot, [0, 0, 0, g.toe, 0, z], 0.01, rgba)
+    for end, x in (("heel", -g.heel), ("toe", g.toe)):
+      foot.add_geom(name=f"{leg}_{end}", type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[x, 0, z],
+                    size=[CONTACT_RADIUS, 0, 0], contype=1, conaffinity=0, condim=3,
+                    friction=[FRICTION, 0.005, 0.0001], solref=list(SOLREF), rgba=rgba, mass=0)
+  for name in ACTUATORS:
+    spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[1, 0, 0, 0, 0, 0])
+  return spec.compile()
+
+
+def stack_models(models: Sequence[mujoco.MjModel]) -> mjx.Model:
+  """One batched mjx.Model (leading axis = variant) from compiled variants of one robot.
+
+  Only `jax.Array` leaves are stacked; numpy (static) fields come from the first variant,
+  since some (e.g. `geom_rbound_hfield`) differ between variants but are unused here.
+  """
+  if not models:
+    raise ValueError("stack_models: no models given")
+  ms = [mjx.put_model(m) for m in models]
+  leaves0, treedef = jax.tree.flatten(ms[0])
+  all_leaves = [jax.tree.flatten(m)[0] for m in ms]
+  stacked = [jnp.stack([l[i] for l in all_leaves]) if isinstance(x, jax.Array) else x
+             for i, x in enumerate(leaves0)]
+  return jax.tree.unflatten(treedef, stacked)
+
+
+def model_axes(batched: mjx.Model):
+  """`in_axes` for a model built by `stack_models`: 0 on array leaves, None on static ones."""
+  return jax.tree.map(lambda x: 0 if isinstance(x, jax.Array) else None, batched)

@@ -1,0 +1,134 @@
+"""Physics steps → a walk: controller + MJX step + failure checks + metrics, as `lax.scan`.
+
+Written for one instance; `simulate` vmaps it over a batch of (model, geometry, gains, task,
+policy parameters) and jits the whole horizon.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+from mjxbiped import controller as ctl
+from mjxbiped.robots import Geometry, model_axes
+
+
+class Bounds(NamedTuple):
+  """Failure region of eq. 3: hip speed outside [v_low, v_high] or hip height below z_low."""
+
+  v_low: jax.Array
+  v_high: jax.Array
+  z_low: jax.Array
+
+
+S1_BOUNDS = (-0.1, 1.3, 0.5)
+
+
+class Metrics(NamedTuple):
+  alive: jax.Array  # bool: not failed yet
+  walked: jax.Array  # s walked without failure
+  x_start: jax.Array
+  x_last: jax.Array  # hip x at the last alive step
+  hip_z_time: jax.Array  # ∫ hip z dt while alive
+  steps: jax.Array  # touch-downs while alive
+  step_sum: jax.Array  # Σ step length over those touch-downs
+
+
+class Sim(NamedTuple):
+  data: mjx.Data
+  gait: ctl.GaitState
+  metrics: Metrics
+
+
+class Record(NamedTuple):
+  """What one sample of a recorded time series holds."""
+
+  time: jax.Array
+  qpos: jax.Array
+  qvel: jax.Array
+  state: jax.Array  # the paper's state-machine number (5–8)
+  param: jax.Array  # swing parameter of the current stride
+  step_length: jax.Array  # latest step length
+  alive: jax.Array
+
+
+def failed(bounds: Bounds, qpos, qvel):
+  finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
+  out = (qvel[0] < bounds.v_low) | (qvel[0] > bounds.v_high) | (qpos[1] < bounds.z_low)
+  return out | ~finite
+
+
+def init(model: mjx.Model, g: Geometry, task: ctl.Task) -> Sim:
+  qpos, qvel = ctl.standing_start(g, task)
+  data = mjx.make_data(model).replace(qpos=qpos, qvel=qvel)
+  f = jnp.float32(0.0)
+  metrics = Metrics(alive=jnp.bool_(True), walked=f, x_start=qpos[0], x_last=qpos[0],
+                    hip_z_time=f, steps=jnp.int32(0), step_sum=f)
+  return Sim(data=data, gait=ctl.init_gait(), metrics=metrics)
+
+
+def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, pparams, sim: Sim):
+  """Controller → mjx.step → failure check. Returns (sim, (events, gait state before the step))."""
+  d = sim.data
+  dt = model.opt.timestep
+  gait, tau, events = ctl.step(action, g, gains, task, sim.gait, d.qpos, d.qvel,
+                               lambda obs: policy(pparams, obs), dt)
+  d = mjx.step(model, d.replace(ctrl=tau))
+  fell = failed(bounds, d.qpos, d.qvel)
+  m = sim.metrics
+  alive = m.alive & ~fell
+  counted = m.alive & events.touchdown
+  # A diverged instance is put back at its standing start, so NaN never reaches the metrics
+  # or the solver's warm start; it stays failed.
+  diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
+  restart = init(model, g, task).data
+  d = jax.tree.map(lambda a, b: jnp.where(diverged, b, a), d, restart)
+  m = Metrics(alive=alive, walked=m.walked + jnp.where(alive, dt, 0.0), x_start=m.x_start,
+              x_last=jnp.where(alive, d.qpos[0], m.x_last),
+              hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[1] * dt, 0.0),
+              steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0))
+  return Sim(d, gait, m), (events, gait)
+
+
+def simulate(action: str, policy: Callable, n_steps: int, record_every: int = 0):
+  """A jitted batch walk: (model, geometry, gains, task, bounds, policy params) → results.
+
+  Every argument of the returned function carries a leading batch axis (the model as built
+  by `robots.stack_models`). Returns (final Sim, Record series or None); the series holds
+  every `record_every`-th step when `record_every` > 0.
+  """
+  def one(model, g, gains, task, bounds, pparams):
+    step = lambda sim: sim_step(action, policy, model, g, gains, task, bounds, pparams, sim)[0]
+    sim = init(model, g, task)
+    if not record_every:
+      sim, _ = jax.lax.scan(lambda s, _: (step(s), None), sim, None, length=n_steps)
+      return sim, None
+
+    def sample(s, _):
+      s = jax.lax.fori_loop(0, record_every, lambda _, x: step(x), s)
+      d = s.data
+      rec = Record(time=d.time, qpos=d.qpos, qvel=d.qvel, state=ctl.paper_state(s.gait),
+                   param=s.gait.param, step_length=s.metrics.step_sum / jnp.maximum(s.metrics.steps, 1),
+                   alive=s.metrics.alive)
+      return s, rec
+    return jax.lax.scan(sample, sim, None, length=n_steps // record_every)
+
+  def run(model, g, gains, task, bounds, pparams):
+    axes = (model_axes(model), 0, 0, 0, 0, 0)
+    return jax.vmap(one, in_axes=axes)(model, g, gains, task, bounds, pparams)
+  return jax.jit(run)
+
+
+def summarize(m: Metrics) -> dict[str, Any]:
+  """Per-instance walking metrics (numpy, host side)."""
+  import numpy as np
+  walked = np.asarray(m.walked, np.float64)
+  dist = np.asarray(m.x_last - m.x_start, np.float64)
+  steps = np.asarray(m.steps)
+  safe = np.maximum(walked, 1e-9)
+  return dict(fell=~np.asarray(m.alive), walked_s=walked, distance_m=dist, mean_speed_mps=dist / safe,
+              mean_hip_height_m=np.asarray(m.hip_z_time, np.float64) / safe, steps=steps,
+              mean_step_length_m=np.asarray(m.step_sum, np.float64) / np.maximum(steps, 1))
