@@ -10,6 +10,7 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from mujoco import mjx
 
 from mjxbiped import controller as ctl
@@ -29,7 +30,7 @@ S1_BOUNDS = (-0.1, 1.3, 0.5)
 
 class Metrics(NamedTuple):
   alive: jax.Array  # bool: not failed yet
-  walked: jax.Array  # s walked without failure
+  walked: jax.Array  # physics steps walked without failure (int: exact for 100 s)
   x_start: jax.Array
   x_last: jax.Array  # hip x at the last alive step
   hip_z_time: jax.Array  # ∫ hip z dt while alive
@@ -65,7 +66,7 @@ def init(model: mjx.Model, g: Geometry, task: ctl.Task) -> Sim:
   qpos, qvel = ctl.standing_start(g, task)
   data = mjx.make_data(model).replace(qpos=qpos, qvel=qvel)
   f = jnp.float32(0.0)
-  metrics = Metrics(alive=jnp.bool_(True), walked=f, x_start=qpos[0], x_last=qpos[0],
+  metrics = Metrics(alive=jnp.bool_(True), walked=jnp.int32(0), x_start=qpos[0], x_last=qpos[0],
                     hip_z_time=f, steps=jnp.int32(0), step_sum=f)
   return Sim(data=data, gait=ctl.init_gait(), metrics=metrics)
 
@@ -86,7 +87,7 @@ def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, ppara
   diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
   restart = init(model, g, task).data
   d = jax.tree.map(lambda a, b: jnp.where(diverged, b, a), d, restart)
-  m = Metrics(alive=alive, walked=m.walked + jnp.where(alive, dt, 0.0), x_start=m.x_start,
+  m = Metrics(alive=alive, walked=m.walked + alive, x_start=m.x_start,
               x_last=jnp.where(alive, d.qpos[0], m.x_last),
               hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[1] * dt, 0.0),
               steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0))
@@ -122,10 +123,9 @@ def simulate(action: str, policy: Callable, n_steps: int, record_every: int = 0)
   return jax.jit(run)
 
 
-def summarize(m: Metrics) -> dict[str, Any]:
-  """Per-instance walking metrics (numpy, host side)."""
-  import numpy as np
-  walked = np.asarray(m.walked, np.float64)
+def summarize(m: Metrics, dt: float) -> dict[str, Any]:
+  """Per-instance walking metrics (numpy, host side); `dt` is the physics time step."""
+  walked = np.asarray(m.walked, np.float64) * dt
   dist = np.asarray(m.x_last - m.x_start, np.float64)
   steps = np.asarray(m.steps)
   safe = np.maximum(walked, 1e-9)

@@ -1,0 +1,100 @@
+"""Batches of walking instances: validate on the host, compile variants, run one jitted call.
+
+An `Instance` is one robot variant with one task. `build_batch` compiles each distinct
+variant once with the MuJoCo compiler and stacks everything along a leading batch axis.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxbiped import controller as ctl
+from mjxbiped import policies, robots, rollout
+
+SWING_TIME_RANGE = (0.20, 1.00)  # s; the paper's action set of Tables III–IV
+
+
+@dataclasses.dataclass(frozen=True)
+class Instance:
+  robot: str = "spring_flamingo"
+  mass_scale: float = 1.0
+  length_scale: float = 1.0
+  swing_time: float = 0.3
+  step_length: float = 0.3
+  initial_speed: float = 0.4
+  desired_speed: float = 0.7
+  ankle_control: bool = True
+
+  def validate(self):
+    """Refuses bad settings with a message naming the field (before anything compiles)."""
+    robots.get_robot(self.robot, self.mass_scale, self.length_scale)
+    lo, hi = SWING_TIME_RANGE
+    if not lo - 1e-9 <= self.swing_time <= hi + 1e-9:
+      raise ValueError(f"swing_time must lie in the paper's [{lo}, {hi}] s, got {self.swing_time}")
+    for name in ("step_length", "desired_speed"):
+      v = getattr(self, name)
+      if not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be positive, got {v}")
+    if not math.isfinite(self.initial_speed) or not 0 <= self.initial_speed <= 1.3:
+      raise ValueError(f"initial_speed must lie in [0, 1.3] m/s (inside the failure bounds), got {self.initial_speed}")
+    return self
+
+
+def _stack(trees):
+  return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x, jnp.float32) for x in xs]), *trees)
+
+
+def build_batch(instances: Sequence[Instance]):
+  """(model, geometry, gains, task) with a leading batch axis, one entry per instance."""
+  if not instances:
+    raise ValueError("no instances to run")
+  for inst in instances:
+    inst.validate()
+  variants = {}
+  for inst in instances:
+    key = (inst.robot, inst.mass_scale, inst.length_scale)
+    if key not in variants:
+      variants[key] = robots.build_model(robots.get_robot(*key))
+  models = [variants[(i.robot, i.mass_scale, i.length_scale)] for i in instances]
+  model = robots.stack_models(models)
+  geoms = [robots.geometry(robots.get_robot(i.robot, i.mass_scale, i.length_scale)) for i in instances]
+  gains = [ctl.GAINS[i.robot] for i in instances]
+  tasks = [ctl.Task(swing_time=i.swing_time, step_length=i.step_length, desired_speed=i.desired_speed,
+                    initial_speed=i.initial_speed, ankle_control=float(i.ankle_control)) for i in instances]
+  return model, _stack(geoms), _stack(gains), _stack(tasks), float(models[0].opt.timestep)
+
+
+def s1_bounds(n: int) -> rollout.Bounds:
+  return _stack([rollout.Bounds(*rollout.S1_BOUNDS)] * n)
+
+
+def run_heuristic(instances: Sequence[Instance], duration: float, record_every: int = 10):
+  """Walks every instance for `duration` s under the LIP foot-placement policy (S1 action).
+
+  Returns (list of per-instance metric dicts, Record series with a leading batch axis).
+  """
+  if not math.isfinite(duration) or duration <= 0:
+    raise ValueError(f"duration must be positive, got {duration}")
+  model, g, gains, task, dt = build_batch(instances)
+  coeffs = jnp.asarray([policies.LIP_COEFFS[i.robot] for i in instances], jnp.float32)
+  pp = jax.vmap(policies.lip_params)(g, gains, task, coeffs)
+  n_steps = int(round(duration / dt))
+  record_every = min(record_every, n_steps) if record_every else 0
+  fn = rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n_steps, record_every)
+  sim, rec = fn(model, g, gains, task, s1_bounds(len(instances)), pp)
+  metrics = rollout.summarize(jax.device_get(sim.metrics), dt)
+  records = []
+  for k, inst in enumerate(instances):
+    r = {key: (bool(v[k]) if v.dtype == bool else int(v[k]) if key == "steps" else float(v[k]))
+         for key, v in metrics.items()}
+    r.update(robot=inst.robot, mass_scale=inst.mass_scale, length_scale=inst.length_scale,
+             swing_time=inst.swing_time, initial_speed=inst.initial_speed,
+             ankle_control=inst.ankle_control, duration_s=n_steps * dt)
+    records.append(r)
+  return records, jax.device_get(rec)
