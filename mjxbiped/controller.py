@@ -207,7 +207,8 @@ def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
   mg = g.total_mass * kin.G
 
   # Stance: virtual spring-dampers on hip height and body pitch; f_x chosen so that the
-  # ankle torque is the local speed control of eq. 4–6.
+  # ankle torque of Jᵀf is the local speed control of eq. 4–6. The stance leg's own link
+  # gravity is compensated on top (bounding the sum instead made M2 over-speed within 1 s).
   f_z = gains.k_z * (g.hip_height - z) - gains.b_z * qvel[1] + (g.total_mass - leg_mass) * kin.G
   m_pitch = -gains.k_pitch * pitch - gains.b_pitch * qvel[2]
   tau_ankle = task.ankle_control * jnp.clip(

@@ -36,6 +36,7 @@ class Metrics(NamedTuple):
   hip_z_time: jax.Array  # ∫ hip z dt while alive
   steps: jax.Array  # touch-downs while alive
   step_sum: jax.Array  # Σ step length over those touch-downs
+  last_step: jax.Array  # the latest of them
 
 
 class Sim(NamedTuple):
@@ -67,7 +68,7 @@ def init(model: mjx.Model, g: Geometry, task: ctl.Task) -> Sim:
   data = mjx.make_data(model).replace(qpos=qpos, qvel=qvel)
   f = jnp.float32(0.0)
   metrics = Metrics(alive=jnp.bool_(True), walked=jnp.int32(0), x_start=qpos[0], x_last=qpos[0],
-                    hip_z_time=f, steps=jnp.int32(0), step_sum=f)
+                    hip_z_time=f, steps=jnp.int32(0), step_sum=f, last_step=f)
   return Sim(data=data, gait=ctl.init_gait(), metrics=metrics)
 
 
@@ -90,7 +91,8 @@ def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, ppara
   m = Metrics(alive=alive, walked=m.walked + alive, x_start=m.x_start,
               x_last=jnp.where(alive, d.qpos[0], m.x_last),
               hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[1] * dt, 0.0),
-              steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0))
+              steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0),
+              last_step=jnp.where(counted, events.step_length, m.last_step))
   return Sim(d, gait, m), (events, gait)
 
 
@@ -112,7 +114,7 @@ def simulate(action: str, policy: Callable, n_steps: int, record_every: int = 0)
       s = jax.lax.fori_loop(0, record_every, lambda _, x: step(x), s)
       d = s.data
       rec = Record(time=d.time, qpos=d.qpos, qvel=d.qvel, state=ctl.paper_state(s.gait),
-                   param=s.gait.param, step_length=s.metrics.step_sum / jnp.maximum(s.metrics.steps, 1),
+                   param=s.gait.param, step_length=s.metrics.last_step,
                    alive=s.metrics.alive)
       return s, rec
     return jax.lax.scan(sample, sim, None, length=n_steps // record_every)

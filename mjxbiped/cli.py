@@ -1,0 +1,79 @@
+"""Command-line pieces shared by train.py and eval.py: swept options, output folders.
+
+Everything here validates on the host, so a bad command line is refused before any compile.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+
+import jax
+import numpy as np
+
+from mjxbiped import robots, sweep
+from mjxbiped.walk import Instance
+
+# Swept options: name → (cast, default, help). Each takes `v`, `a,b,c` or `LO:HI:N`.
+SWEPT = {
+    "robot": (str, "spring_flamingo", "spring_flamingo or m2 (a list sweeps both)"),
+    "mass_scale": (float, "1.0", "factor on every link's mass (and inertia)"),
+    "length_scale": (float, "1.0", "factor on every length (links, foot, desired hip height)"),
+    "swing_time": (float, "0.3", "swing time T_s in s when it is not learned; paper range [0.2, 1.0]"),
+    "step_length": (float, "0.3", "desired step length in m when the swing time is learned"),
+    "initial_speed": (float, "0.4", "hip speed of the standing start, m/s"),
+    "desired_speed": (float, "0.7", "desired walking speed, m/s"),
+    "ankle_control": (sweep.on_off, "on", "on: stance-ankle speed control (eq. 4-6); off: limp ankle"),
+}
+
+
+def add_swept_args(ap: argparse.ArgumentParser, names):
+  for name in names:
+    _, default, help_ = SWEPT[name]
+    ap.add_argument("--" + name.replace("_", "-"), dest=name, default=default,
+                    help=f"{help_} [swept; default {default}]")
+
+
+def swept_values(args, names=None) -> dict[str, list]:
+  names = names or [n for n in SWEPT if hasattr(args, n)]
+  return {n: sweep.parse_values(n.replace("_", "-"), getattr(args, n), SWEPT[n][0]) for n in names}
+
+
+def instances_from_args(args):
+  """(list of walk.Instance, swept values) from parsed args; validated, nothing compiled."""
+  swept = swept_values(args)
+  instances = [Instance(**combo).validate() for combo in sweep.product(swept)]
+  return instances, swept
+
+
+def prepare_out(path, files, overwrite: bool) -> pathlib.Path:
+  """Creates output dir `path`; refuses to replace any of `files` there unless `overwrite`."""
+  out = pathlib.Path(path)
+  existing = [f for f in files if (out / f).exists()]
+  if existing and not overwrite:
+    raise ValueError(f"{out} already holds {', '.join(existing)}; pass --overwrite to replace, or choose another --out")
+  out.mkdir(parents=True, exist_ok=True)
+  return out
+
+
+def json_default(v):
+  if isinstance(v, np.generic):
+    return v.item()
+  if isinstance(v, np.ndarray):
+    return v.tolist()
+  raise TypeError(f"not JSON serialisable: {type(v)}")
+
+
+def format_metrics(r: dict) -> str:
+  return (f"  {r['robot']:15s} mass×{r['mass_scale']:.3f} length×{r['length_scale']:.3f}  "
+          f"{'FELL' if r['fell'] else 'ok  '} walked {r['walked_s']:6.1f} s  v {r['mean_speed_mps']:.3f} m/s  "
+          f"hip {r['mean_hip_height_m']:.3f} m  step {r['mean_step_length_m']:.3f} m  steps {r['steps']}")
+
+
+def take(tree, k):
+  """Instance k of a batched pytree of numpy arrays."""
+  return jax.tree.map(lambda x: np.asarray(x)[k], tree)
+
+
+def geometry_of(inst):
+  return robots.geometry(robots.get_robot(inst.robot, inst.mass_scale, inst.length_scale))

@@ -1,0 +1,120 @@
+"""The paper's figures from recorded walks (host side, matplotlib's Agg canvas, no pyplot).
+
+`stick_diagram` is Fig. 9 (stick figure of the gait, one leg shown); `time_series` is
+Figs. 10/13 (state machine, hip height, hip speed, step length and swing parameter vs time).
+Both take numpy data as `walk.run_heuristic` records it, for one instance, and write a PNG.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from mjxbiped import kinematics as kin
+from mjxbiped.robots import CONTACT_RADIUS, Geometry
+
+LEG_INDEX = {"right": 0, "left": 1}
+
+
+def _figure(width, height):
+  fig = Figure(figsize=(width, height), layout="constrained")
+  FigureCanvasAgg(fig)
+  return fig
+
+
+def _save(fig, path, title):
+  fig.suptitle(title)
+  path = pathlib.Path(path)
+  path.parent.mkdir(parents=True, exist_ok=True)
+  fig.savefig(path, dpi=120)
+  return path
+
+
+def _alive_prefix(alive, n):
+  """Number of leading samples before the failure (`alive` is monotone: once failed, failed)."""
+  if alive is None:
+    return n
+  alive = np.asarray(alive, bool)
+  return n if alive.all() else int(np.argmin(alive))
+
+
+def _sticks(g: Geometry, q, leg: int):
+  """(frames, 7, 2) polyline per frame: body top → hip → knee → ankle → heel → toe → ankle.
+
+  Heel and toe are the soles below the contact spheres, so a planted foot touches z = 0.
+  """
+  def one(q):
+    p = kin.legs(g, q)[leg]
+    sole = kin.rot(p.foot_angle, 0.0, -CONTACT_RADIUS)
+    top = q[:2] + kin.rot(q[2], 0.0, 2 * g.body_com)
+    return jnp.stack([top, q[:2], p.knee, p.ankle, p.heel + sole, p.toe + sole, p.ankle])
+  return np.asarray(jax.vmap(one)(jnp.asarray(q, jnp.float32)))
+
+
+def stick_diagram(geometry_np: Geometry, qpos_series, time_series, path, every=0.1, leg="left",
+                  alive=None, title="Stick diagram of the gait (one leg shown)"):
+  """Fig. 9: body and one leg every `every` s (samples while `alive`, if given) over the ground line."""
+  if leg not in LEG_INDEX:
+    raise ValueError(f"leg must be one of {', '.join(LEG_INDEX)}, got {leg!r}")
+  t = np.asarray(time_series, np.float64)
+  n = _alive_prefix(alive, len(t))
+  if n == 0:
+    raise ValueError("stick_diagram: no alive samples to draw")
+  t = t[:n]
+  frames = np.unique(np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, every)))
+  g = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), geometry_np)
+  pts = _sticks(g, np.asarray(qpos_series)[frames], LEG_INDEX[leg])
+  x0, x1 = pts[..., 0].min() - 0.1, pts[..., 0].max() + 0.1
+  z1 = max(pts[..., 1].max(), 0.0) + 0.05
+  width = float(np.clip(3.0 * (x1 - x0), 6.0, 24.0))
+  fig = _figure(width, width * (z1 + 0.05) / (x1 - x0) + 0.8)
+  ax = fig.add_subplot()
+  ax.axhline(0.0, color="0.3", lw=1.5)
+  for p in pts:
+    ax.plot(p[:2, 0], p[:2, 1], color="0.55", lw=1.2)  # body
+    ax.plot(p[1:, 0], p[1:, 1], color="C0", lw=0.9)  # leg and foot
+    ax.plot(*p[1], "k.", ms=3)  # hip
+  ax.set(xlim=(x0, x1), ylim=(-0.05, z1), xlabel="forward position x (m)", ylabel="height z (m)")
+  ax.set_aspect("equal")
+  return _save(fig, path, f"{title}, {leg} leg, every {every:g} s")
+
+
+def time_series(rec_one, path, desired_speed, desired_hip_height, param_label="x_ha^f (m)",
+                title="Walking time series"):
+  """Figs. 10/13: stacked state, hip height, hip speed, step length, swing parameter vs time.
+
+  `rec_one` is a `rollout.Record` of one instance (numpy, leading time axis); samples after
+  the failure are left out and the failure time is marked by a red vertical line.
+  """
+  t = np.asarray(rec_one.time, np.float64)
+  n = _alive_prefix(rec_one.alive, len(t))
+  panels = [
+      ("state", rec_one.state, None),
+      ("hip height (m)", np.asarray(rec_one.qpos)[:, 1], desired_hip_height),
+      ("hip velocity ẋ (m/s)", np.asarray(rec_one.qvel)[:, 0], desired_speed),
+      ("step length (m)", rec_one.step_length, None),
+      (param_label, rec_one.param, None),
+  ]
+  fig = _figure(8.0, 9.0)
+  axes = fig.subplots(len(panels), 1, sharex=True)
+  for ax, (label, y, desired) in zip(axes, panels):
+    y = np.asarray(y)[:n]
+    if label == "state":
+      ax.step(t[:n], y, where="post", color="k", lw=1.0)
+      ax.set(yticks=[5, 6, 7, 8], ylim=(4.5, 8.5))
+    else:
+      ax.plot(t[:n], y, color="k", lw=1.0)
+    if desired is not None:
+      ax.axhline(float(desired), color="C0", ls="--", lw=1.0, label="desired")
+      ax.legend(loc="lower right", fontsize="small")
+    if n < len(t):
+      ax.axvline(t[n], color="C3", lw=1.0, label="failure")
+    ax.set_ylabel(label)
+    ax.grid(alpha=0.3)
+  axes[-1].set(xlabel="time (s)", xlim=(t[0], t[-1]))
+  return _save(fig, path, title if n == len(t) else f"{title} (failed at {t[n]:.2f} s)")

@@ -1,0 +1,44 @@
+"""The figures are written from a synthetic walk: the standing start, advanced and perturbed."""
+
+import numpy as np
+import pytest
+
+from mjxbiped import controller as ctl
+from mjxbiped import plots, robots
+from mjxbiped.rollout import Record
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def synthetic_record(n=60, dt=0.02, fail_at=None):
+  g = robots.geometry(robots.get_robot("spring_flamingo"))
+  task = ctl.Task(swing_time=0.3, step_length=0.3, desired_speed=0.7, initial_speed=0.4, ankle_control=1.0)
+  q0, v0 = (np.asarray(a) for a in ctl.standing_start(g, task))
+  rng = np.random.default_rng(0)
+  t = dt * np.arange(1, n + 1)
+  qpos = q0 + 0.02 * rng.standard_normal((n, 9))
+  qpos[:, 0] = 0.7 * t
+  alive = np.ones(n, bool) if fail_at is None else np.arange(n) < fail_at
+  rec = Record(time=t, qpos=qpos, qvel=v0 + 0.05 * rng.standard_normal((n, 9)),
+               state=5 + (np.arange(n) // 8) % 4, param=0.14 + 0.01 * rng.standard_normal(n),
+               step_length=np.full(n, 0.3), alive=alive)
+  return g, rec
+
+
+def is_png(path):
+  data = path.read_bytes()
+  return len(data) > 1000 and data.startswith(PNG)
+
+
+@pytest.mark.parametrize("fail_at", [None, 40])
+def test_plots_write_png(tmp_path, fail_at):
+  g, rec = synthetic_record(fail_at=fail_at)
+  stick = plots.stick_diagram(g, rec.qpos, rec.time, tmp_path / "stick.png", alive=rec.alive)
+  series = plots.time_series(rec, tmp_path / "sub" / "series.png", 0.7, float(g.hip_height))
+  assert is_png(stick) and is_png(series)
+
+
+def test_stick_diagram_refuses_unknown_leg(tmp_path):
+  g, rec = synthetic_record()
+  with pytest.raises(ValueError, match="leg"):
+    plots.stick_diagram(g, rec.qpos, rec.time, tmp_path / "x.png", leg="middle")

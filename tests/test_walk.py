@@ -1,0 +1,77 @@
+"""Walking: both robots walk under the heuristic policy (one mixed batch, one compile), and
+the command line refuses bad input before anything compiles."""
+
+import json
+
+import numpy as np
+import pytest
+
+import eval as eval_cli
+from mjxbiped import walk
+
+DURATION = 4.0
+
+
+@pytest.fixture(scope="module")
+def walked():
+  insts = [walk.Instance(robot="spring_flamingo"), walk.Instance(robot="m2"),
+           walk.Instance(robot="spring_flamingo", mass_scale=1.2, length_scale=0.9)]
+  records, series = walk.run_heuristic(insts, DURATION, record_every=25)
+  return insts, records, series
+
+
+@pytest.mark.parametrize("k,hip", [(0, 0.74), (1, 0.84), (2, 0.74 * 0.9)])
+def test_walks(walked, k, hip):
+  _, records, _ = walked
+  r = records[k]
+  assert not r["fell"], r
+  np.testing.assert_allclose(r["walked_s"], DURATION, atol=1e-6)
+  # From 0.4 m/s the first strides accelerate; over 4 s the mean is already near 0.7 m/s.
+  assert 0.5 < r["mean_speed_mps"] < 0.85, r
+  assert abs(r["mean_hip_height_m"] - hip) < 0.03, r
+  assert r["steps"] >= 8, r
+  assert 0.15 < r["mean_step_length_m"] < 0.4, r
+
+
+def test_series(walked):
+  _, _, series = walked
+  n = int(DURATION / 0.002) // 25
+  assert series.qpos.shape == (3, n, 9)
+  assert np.all(np.isfinite(series.qpos)) and series.alive.all()
+  assert set(np.unique(series.state)) == {5, 6, 7, 8}  # both supports and both hand-overs
+  np.testing.assert_allclose(series.time[:, -1], DURATION, atol=1e-3)
+
+
+def test_limp_ankle_is_a_different_controller():
+  """A limp ankle changes the gait (same seedless start): the switch reaches the physics."""
+  insts = [walk.Instance(), walk.Instance(ankle_control=False)]
+  records, _ = walk.run_heuristic(insts, 1.0, record_every=0)
+  assert records[0]["distance_m"] != records[1]["distance_m"]
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--robot", "atlas"], "robot"),
+    (["--mass-scale", "1.2:0.8:3"], "mass-scale"),
+    (["--length-scale", "0:1.1:3"], "length_scale"),
+    (["--mass-scale", "-1"], "mass_scale"),
+    (["--swing-time", "0.1"], "swing_time"),
+    (["--length-scale", "0.9:1.1"], "length-scale"),
+    (["--ankle-control", "maybe"], "ankle-control"),
+    (["--duration", "-5"], "duration"),
+])
+def test_bad_input_refused(tmp_path, capsys, argv, needle):
+  out = tmp_path / "run"
+  with pytest.raises(SystemExit) as e:
+    eval_cli.main(["--out", str(out)] + argv)
+  assert needle in str(e.value), e.value
+  assert not out.exists()  # refused before anything was written or compiled
+
+
+def test_existing_output_not_overwritten(tmp_path):
+  out = tmp_path / "run"
+  out.mkdir()
+  (out / "metrics.json").write_text(json.dumps([{"kept": True}]))
+  with pytest.raises(SystemExit) as e:
+    eval_cli.main(["--out", str(out), "--duration", "0.1"])
+  assert "overwrite" in str(e.value)
+  assert json.loads((out / "metrics.json").read_text()) == [{"kept": True}]
