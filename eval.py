@@ -18,6 +18,9 @@ import time
 
 from mjxbiped import cli, plots, reference, walk
 
+STICK_WINDOW = 2.0  # s: the stick diagram shows the last seconds of the walk (the steady gait)
+SERIES_WINDOW = 10.0  # s: a close-up of the start, besides the whole walk
+
 
 def parse_args(argv=None):
   ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -66,13 +69,16 @@ def main(argv=None):
     inst = instances[k]
     one = cli.take(series, k)
     g = cli.geometry_of(inst)
-    plots.stick_diagram(g, one.qpos, one.time, out / "stick_diagram.png", alive=one.alive,
-                        title=f"{inst.robot}, instance {k}: stick diagram (left leg, 0.1 s apart)")
-    plots.time_series(one, out / "time_series.png", desired_speed=inst.desired_speed,
-                      desired_hip_height=float(g.hip_height), param_label="u: x_ha^f (m)",
-                      title=f"{inst.robot}, instance {k}: heuristic policy")
+    end = float(one.time[-1])
+    t0, t1 = max(0.0, end - STICK_WINDOW), end
+    stick = cli.window(one, t0, t1)
+    plots.stick_diagram(g, stick.qpos, stick.time, out / "stick_diagram.png", alive=stick.alive,
+                        title=f"{inst.robot}, instance {k}, {t0:.0f}–{t1:.0f} s")
+    for name, (a, b) in (("time_series_start", (0.0, SERIES_WINDOW)), ("time_series", (0.0, end))):
+      plots.time_series(cli.window(one, a, b), out / f"{name}.png", desired_speed=inst.desired_speed,
+                        desired_hip_height=float(g.hip_height), param_label="u: x_ha^f (m)",
+                        title=f"{inst.robot}, instance {k}: heuristic policy, {a:.0f}–{min(b, end):.0f} s")
     print(f"plots of instance {k} in {out}")
-
 
 if __name__ == "__main__":
   main()

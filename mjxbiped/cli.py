@@ -75,5 +75,11 @@ def take(tree, k):
   return jax.tree.map(lambda x: np.asarray(x)[k], tree)
 
 
+def window(rec, t0: float, t1: float):
+  """The samples of a one-instance series with t0 <= time <= t1."""
+  keep = (np.asarray(rec.time) >= t0 - 1e-9) & (np.asarray(rec.time) <= t1 + 1e-9)
+  return jax.tree.map(lambda x: np.asarray(x)[keep], rec)
+
+
 def geometry_of(inst):
   return robots.geometry(robots.get_robot(inst.robot, inst.mass_scale, inst.length_scale))

@@ -73,7 +73,7 @@ def init(model: mjx.Model, g: Geometry, task: ctl.Task) -> Sim:
 
 
 def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, pparams, sim: Sim):
-  """Controller → mjx.step → failure check. Returns (sim, (events, gait state before the step))."""
+  """Controller → mjx.step → failure check. Returns (sim, controller events, failed this step)."""
   d = sim.data
   dt = model.opt.timestep
   gait, tau, events = ctl.step(action, g, gains, task, sim.gait, d.qpos, d.qvel,
@@ -93,7 +93,7 @@ def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, ppara
               hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[1] * dt, 0.0),
               steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0),
               last_step=jnp.where(counted, events.step_length, m.last_step))
-  return Sim(d, gait, m), (events, gait)
+  return Sim(d, gait, m), events, fell
 
 
 def simulate(action: str, policy: Callable, n_steps: int, record_every: int = 0):

@@ -1,0 +1,65 @@
+"""Q-learning on a CMAC (paper Fig. 3), for any task with a box of continuous inputs and a
+discrete action set; it knows nothing of bipeds.
+
+Greedy with ties to the first action (optionally ε-greedy); weights start at 0, which is
+optimistic since rewards are ≤ 0. For a non-failure transition the TD target is
+r + γ max_u′ Q(x′, u′); on failure it is R_f.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from mjxbiped import cmac
+
+
+class Hyper(NamedTuple):
+  """Per-learner hyperparameters (array leaves: sweepable across a batch)."""
+
+  alpha: jax.Array  # step size; each of the n_tilings active weights moves by α δ / n_tilings
+  gamma: jax.Array  # discount rate, in [0, 1)
+  epsilon: jax.Array  # exploration probability (0: greedy)
+  r_fail: jax.Array  # R_f, the failure reward (< 0)
+
+
+class AgentState(NamedTuple):
+  weights: jax.Array  # (spec.size,)
+  opt_state: optax.OptState
+  offsets: jax.Array  # (n_tilings, inputs + 1): this learner's tilings
+
+
+def optimizer(spec: cmac.Spec, alpha) -> optax.GradientTransformation:
+  """SGD with step α / n_tilings on the gathered active weights: Q(x, a) moves by α δ."""
+  return optax.sgd(alpha / spec.n_tilings)
+
+
+def init(spec: cmac.Spec, key, alpha, random_offsets: bool = True) -> AgentState:
+  """Zero weights; tiling offsets drawn from `key` (the seed's variation) or regular ones."""
+  offsets = cmac.random_offsets(key, spec) if random_offsets else cmac.regular_offsets(spec)
+  opt_state = optimizer(spec, alpha).init(jnp.zeros(spec.n_tilings))
+  return AgentState(jnp.zeros(spec.size, jnp.float32), opt_state, offsets)
+
+
+def act(spec: cmac.Spec, state: AgentState, x, epsilon, key) -> jax.Array:
+  """Greedy action index (ties to the first) or, with probability ε, a uniform one."""
+  greedy = jnp.argmax(cmac.q_values(spec, state.weights, state.offsets, x))
+  k_explore, k_action = jax.random.split(key)
+  explore = jax.random.uniform(k_explore) < epsilon
+  return jnp.where(explore, jax.random.randint(k_action, (), 0, spec.n_actions), greedy).astype(jnp.int32)
+
+
+def target(spec: cmac.Spec, state: AgentState, hyper: Hyper, reward, x_next, failed) -> jax.Array:
+  """TD target: R_f on failure, else r + γ max_u′ Q(x′, u′)."""
+  best_next = cmac.q_values(spec, state.weights, state.offsets, x_next).max()
+  return jnp.where(failed, hyper.r_fail, reward + hyper.gamma * best_next)
+
+
+def learn(spec: cmac.Spec, state: AgentState, hyper: Hyper, x, action, tgt, apply) -> tuple[AgentState, jax.Array]:
+  """One TD update of Q(x, action) towards `tgt` where `apply`. Returns (state, δ)."""
+  weights, opt_state, delta = cmac.td_update(spec, optimizer(spec, hyper.alpha), state.weights,
+                                             state.opt_state, state.offsets, x, action, tgt, apply)
+  return state._replace(weights=weights, opt_state=opt_state), delta

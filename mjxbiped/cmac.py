@@ -1,0 +1,129 @@
+"""CMAC (Albus) tile coding of Q-factors over a box of continuous inputs and a discrete action.
+
+Dense index arithmetic, no hash table: each tiling covers the box with a grid of tiles one
+tile larger than the box in every dimension (room for its offset), so tiling t's tiles occupy
+the index range [t · tiles, (t + 1) · tiles). The action is one more tiled input, measured in
+action steps, with its own tile width: nearby actions share weights (SPEC §3: a separate
+table per action does not learn). Q(s, a) is the sum of the active tiles' weights.
+
+The update is the TD step of Fig. 3 as a gradient step: `jax.grad` of ½δ² with respect to the
+gathered active weights (target under `stop_gradient`), turned into an update by an optax
+transformation and scattered back, so inactive tiles are never touched.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+
+class Spec(NamedTuple):
+  """Static CMAC layout (hashable: part of the jitted program)."""
+
+  low: tuple[float, ...]  # per continuous input; inputs are clipped to [low, high]
+  high: tuple[float, ...]
+  width: tuple[float, ...]  # tile width per input
+  n_actions: int
+  action_tile: int  # tile width along the action, in actions
+  n_tilings: int
+
+  @property
+  def tiles(self) -> tuple[int, ...]:
+    """Tiles across [low, high] per input."""
+    return tuple(max(1, math.ceil((h - l) / w - 1e-9)) for l, h, w in zip(self.low, self.high, self.width))
+
+  @property
+  def shape(self) -> tuple[int, ...]:
+    """Grid of one tiling: inputs' tiles + 1 each, then the action's."""
+    return tuple(n + 1 for n in self.tiles) + (-(-self.n_actions // self.action_tile) + 1,)
+
+  @property
+  def tiles_per_tiling(self) -> int:
+    return int(np.prod(self.shape))
+
+  @property
+  def size(self) -> int:
+    return self.n_tilings * self.tiles_per_tiling
+
+
+def make_spec(low: Sequence[float], high: Sequence[float], width: Sequence[float], n_actions: int,
+              action_tile: int, n_tilings: int) -> Spec:
+  """Validated `Spec`; errors name the offending field."""
+  low, high, width = tuple(map(float, low)), tuple(map(float, high)), tuple(map(float, width))
+  if not (len(low) == len(high) == len(width)) or not low:
+    raise ValueError(f"cmac: low, high and width need one entry per input, got {len(low)}, {len(high)}, {len(width)}")
+  for i, (lo, hi, w) in enumerate(zip(low, high, width)):
+    if not hi > lo:
+      raise ValueError(f"cmac: input {i}: high {hi} must exceed low {lo}")
+    if not w > 0:
+      raise ValueError(f"cmac: input {i}: tile width must be positive, got {w}")
+  if n_actions < 1:
+    raise ValueError(f"cmac: n_actions must be at least 1, got {n_actions}")
+  if not 1 <= action_tile:
+    raise ValueError(f"cmac: action_tile must be at least 1, got {action_tile}")
+  if n_tilings < 1:
+    raise ValueError(f"cmac: n_tilings must be at least 1, got {n_tilings}")
+  return Spec(low, high, width, int(n_actions), int(action_tile), int(n_tilings))
+
+
+def random_offsets(key, spec: Spec) -> jax.Array:
+  """(n_tilings, inputs + 1) offsets in tile units, uniform in [0, 1): the seed's variation."""
+  return jax.random.uniform(key, (spec.n_tilings, len(spec.tiles) + 1))
+
+
+def regular_offsets(spec: Spec) -> jax.Array:
+  """Albus/Sutton asymmetric offsets: tiling t shifted by t·(1, 3, 5, …)/n_tilings, mod 1."""
+  k = np.arange(len(spec.tiles) + 1) * 2 + 1
+  return jnp.asarray((np.arange(spec.n_tilings)[:, None] * k[None, :] / spec.n_tilings) % 1.0, jnp.float32)
+
+
+def indices(spec: Spec, offsets: jax.Array, x: jax.Array, action) -> jax.Array:
+  """Active tile of each tiling for input `x` (inputs,) and action index: (n_tilings,) int32.
+
+  Inputs outside the box are clipped to its edge tiles.
+  """
+  low, high, width = (jnp.asarray(v, jnp.float32) for v in (spec.low, spec.high, spec.width))
+  scaled = (jnp.clip(x, low, high) - low) / width  # in tile units
+  coords = jnp.concatenate([scaled, jnp.atleast_1d(jnp.asarray(action, jnp.float32)) / spec.action_tile])
+  cells = jnp.floor(coords[None, :] + offsets).astype(jnp.int32)  # (n_tilings, inputs + 1)
+  cells = jnp.clip(cells, 0, jnp.asarray(spec.shape) - 1)
+  flat = jnp.ravel_multi_index(tuple(cells.T), spec.shape, mode="clip")
+  return flat + jnp.arange(spec.n_tilings, dtype=jnp.int32) * spec.tiles_per_tiling
+
+
+def q_value(spec: Spec, weights, offsets, x, action):
+  return weights[indices(spec, offsets, x, action)].sum()
+
+
+def q_values(spec: Spec, weights, offsets, x) -> jax.Array:
+  """Q(x, a) for every action a: (n_actions,)."""
+  idx = jax.vmap(lambda a: indices(spec, offsets, x, a))(jnp.arange(spec.n_actions))
+  return weights[idx].sum(axis=-1)
+
+
+def td_update(spec: Spec, optimizer: optax.GradientTransformation, weights, opt_state, offsets, x,
+              action, target, apply=True):
+  """One gradient step of ½(target − Q(x, a))² on the active weights only.
+
+  Args:
+    target: the TD target (r + γ max Q(x′, ·), or R_f on failure); held fixed.
+    apply: traced bool; False leaves weights and optimiser state unchanged (for vmapped
+      learners of which only some update this step).
+  Returns:
+    (weights, opt_state, δ = target − Q(x, a) before the update).
+  """
+  idx = indices(spec, offsets, x, action)
+  active = weights[idx]
+  target = jax.lax.stop_gradient(target)
+  loss = lambda w: 0.5 * (target - w.sum()) ** 2
+  grad = jax.grad(loss)(active)
+  updates, new_state = optimizer.update(grad, opt_state, active)
+  apply = jnp.asarray(apply)
+  weights = weights.at[idx].add(jnp.where(apply, updates, 0.0))
+  opt_state = jax.tree.map(lambda n, o: jnp.where(apply, n, o), new_state, opt_state)
+  return weights, opt_state, target - active.sum()

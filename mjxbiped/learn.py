@@ -1,0 +1,203 @@
+"""Learners: trials of walking with a CMAC Q-learner choosing the swing parameter per stride.
+
+One learner runs trials in sequence (standing start at its initial speed; a trial ends at
+failure or at the target of 100 s walking), keeping its CMAC across trials, until it reaches
+the target or its trial limit. Everything per physics step is written for one learner and
+vmapped over the batch; the host advances the batch in chunks of simulated time.
+
+Learners that are done keep stepping (a vmapped batch cannot drop members) but their agent,
+counters and curves are frozen; the host stops once every learner is done.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxbiped import agent, cmac
+from mjxbiped import controller as ctl
+from mjxbiped import rollout
+from mjxbiped.robots import model_axes
+
+
+@dataclasses.dataclass(frozen=True)
+class Implementation:
+  """One row of Tables II–IV."""
+
+  action: str  # controller.FOOT_X or controller.SWING_TIME
+  actions: tuple[float, ...]  # the discrete action set U
+  bounds: tuple[float, float, float]  # V_l, V_u, Z_l
+  r_fail: float
+  gamma: float
+  myopic: bool  # eq. 7 reward (−K_r |ẋ′ − ẋ_d|) instead of eq. 3 (0)
+  k_r: float = 0.0
+
+
+def _grid(lo, hi, step):
+  return tuple(round(lo + i * step, 6) for i in range(int(round((hi - lo) / step)) + 1))
+
+
+IMPLEMENTATIONS = {
+    "s1": Implementation(ctl.FOOT_X, _grid(0.0, 0.20, 0.01), (-0.1, 1.3, 0.5), -1.0, 0.9, False),
+    "s2": Implementation(ctl.SWING_TIME, _grid(0.20, 1.00, 0.02), (-0.1, 1.5, 0.5), -1.0, 0.9, False),
+    "s3": Implementation(ctl.SWING_TIME, _grid(0.20, 1.00, 0.02), (-0.1, 1.3, 0.7), -1.0, 0.0, True, 0.5),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class CmacLayout:
+  """Tile coding of the stride state (ẋ⁺, x_ha⁺, l_step⁺) and the action (SPEC §3's probe)."""
+
+  low: tuple[float, float, float] = (-0.1, -0.1, 0.0)
+  high: tuple[float, float, float] = (1.3, 0.3, 0.5)
+  width: tuple[float, float, float] = (0.5, 0.1, 1.0)  # l_step⁺ effectively unused: one tile
+  action_tile: int = 14  # actions per tile along the action (of 21 for S1)
+  n_tilings: int = 16
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+  """Static learning configuration: shapes and counts (part of the compiled program)."""
+
+  implementation: str = "s1"
+  cmac: CmacLayout = CmacLayout()
+  max_trials: int = 100
+  target_s: float = 100.0  # the learning target: this many seconds of walking in one trial
+  alpha: float = 1.0
+  epsilon: float = 0.0
+  random_offsets: bool = True  # the seed draws the tiling offsets
+  stride_log: int = 512  # strides logged per learner (trial, time, action, ẋ⁺) for Fig. 6
+
+  @property
+  def impl(self) -> Implementation:
+    return IMPLEMENTATIONS[self.implementation]
+
+  def spec(self) -> cmac.Spec:
+    c = self.cmac
+    return cmac.make_spec(c.low, c.high, c.width, len(self.impl.actions), c.action_tile, c.n_tilings)
+
+  def validate(self):
+    if self.implementation not in IMPLEMENTATIONS:
+      raise ValueError(f"implementation: unknown {self.implementation!r}; known: {', '.join(IMPLEMENTATIONS)}")
+    if self.max_trials < 1:
+      raise ValueError(f"max_trials must be at least 1, got {self.max_trials}")
+    if not self.target_s > 0:
+      raise ValueError(f"target_s must be positive, got {self.target_s}")
+    if not self.alpha > 0:
+      raise ValueError(f"alpha (step size) must be positive, got {self.alpha}")
+    if not 0 <= self.epsilon <= 1:
+      raise ValueError(f"epsilon must lie in [0, 1], got {self.epsilon}")
+    impl = self.impl
+    if not impl.actions or any(b <= a for a, b in zip(impl.actions, impl.actions[1:])):
+      raise ValueError("actions: the action set must be non-empty and strictly increasing")
+    if not 0 <= impl.gamma < 1:
+      raise ValueError(f"gamma must lie in [0, 1), got {impl.gamma}")
+    if self.stride_log < 0:
+      raise ValueError(f"stride_log must be >= 0, got {self.stride_log}")
+    self.spec()
+    return self
+
+
+class Learner(NamedTuple):
+  sim: rollout.Sim  # the current trial
+  agent: agent.AgentState
+  key: jax.Array
+  prev_x: jax.Array  # stride state at which the pending action was taken
+  prev_a: jax.Array  # the pending action (index)
+  trial: jax.Array  # number of the current trial, from 1
+  done: jax.Array  # bool: target reached or trial limit used up
+  trials_to_target: jax.Array  # the first trial that reached the target; 0 if none
+  curve: jax.Array  # (max_trials,) seconds walked per trial; NaN for trials not run
+  last: rollout.Metrics  # metrics of the last finished trial
+  log: jax.Array  # (stride_log, 4): trial, time in trial, action value, ẋ⁺; NaN where unused
+  log_n: jax.Array
+
+
+def stride_state(obs: ctl.StrideObs) -> jax.Array:
+  return jnp.stack([obs.speed, obs.x_ha, obs.step])
+
+
+def make(cfg: Config):
+  """(init, step) for one learner; `vmap` them with `batch_fns`."""
+  cfg.validate()
+  spec, impl = cfg.spec(), cfg.impl
+  actions = jnp.asarray(impl.actions, jnp.float32)
+  def hyper():
+    f = jnp.float32
+    return agent.Hyper(alpha=f(cfg.alpha), gamma=f(impl.gamma), epsilon=f(cfg.epsilon), r_fail=f(impl.r_fail))
+
+  def init(model, g, task, key) -> Learner:
+    k_agent, key = jax.random.split(key)
+    sim = rollout.init(model, g, task)
+    nan = jnp.float32(jnp.nan)
+    return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.random_offsets), key=key,
+                   prev_x=jnp.zeros(3, jnp.float32), prev_a=jnp.int32(0), trial=jnp.int32(1),
+                   done=jnp.bool_(False), trials_to_target=jnp.int32(0),
+                   curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,
+                   log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0))
+
+  def step(model, g, gains, task, bounds, ln: Learner) -> Learner:
+    hp = hyper()
+    dt = model.opt.timestep
+    key, k_act = jax.random.split(ln.key)
+    choose = lambda x: agent.act(spec, ln.agent, x, hp.epsilon, k_act)
+    policy = lambda _, obs: actions[choose(stride_state(obs))]
+    sim, ev, fell = rollout.sim_step(impl.action, policy, model, g, gains, task, bounds, None, ln.sim)
+    live = ~ln.done
+
+    # A new stride: reward the pending action with r + γ max Q(x′), make the new one pending.
+    x_new = stride_state(ev.obs)
+    a_new = choose(x_new)
+    first = ln.sim.gait.fresh  # the trial's first stride has no pending action
+    reward = -impl.k_r * jnp.abs(ev.vpcom_speed - task.desired_speed) if impl.myopic else jnp.float32(0.0)
+    tgt = agent.target(spec, ln.agent, hp, reward, x_new, False)
+    ag, _ = agent.learn(spec, ln.agent, hp, ln.prev_x, ln.prev_a, tgt, live & ev.stride_start & ~first)
+    prev_x = jnp.where(ev.stride_start, x_new, ln.prev_x)
+    prev_a = jnp.where(ev.stride_start, a_new, ln.prev_a)
+    # Failure (checked every physics step): the pending action led to it.
+    ag, _ = agent.learn(spec, ag, hp, prev_x, prev_a, hp.r_fail, live & fell)
+
+    walked = sim.metrics.walked
+    reached = live & ~fell & (walked >= jnp.round(cfg.target_s / dt).astype(jnp.int32))
+    ended = live & (fell | reached)
+    i = jnp.clip(ln.trial - 1, 0, cfg.max_trials - 1)
+    curve = ln.curve.at[i].set(jnp.where(ended, walked * dt, ln.curve[i]))
+    log, log_n = ln.log, ln.log_n
+    if cfg.stride_log:
+      logged = live & ev.stride_start & (log_n < cfg.stride_log)
+      row = jnp.stack([ln.trial.astype(jnp.float32), ln.sim.data.time, actions[a_new], ev.obs.speed])
+      j = jnp.minimum(log_n, cfg.stride_log - 1)
+      log, log_n = log.at[j].set(jnp.where(logged, row, log[j])), log_n + logged
+    done = ln.done | reached | (ended & (ln.trial >= cfg.max_trials))
+    last = jax.tree.map(lambda a, b: jnp.where(ended, a, b), sim.metrics, ln.last)
+    # A failed trial restarts from the standing start; a learner that is done walks on.
+    restart = live & fell
+    sim = jax.tree.map(lambda a, b: jnp.where(restart, b, a), sim, rollout.init(model, g, task))
+    return Learner(sim=sim, agent=ag, key=key, prev_x=prev_x, prev_a=prev_a,
+                   trial=ln.trial + (ended & ~done), done=done,
+                   trials_to_target=jnp.where(reached, ln.trial, ln.trials_to_target),
+                   curve=curve, last=last, log=log, log_n=log_n)
+
+  return init, step
+
+
+def batch_fns(cfg: Config, chunk_steps: int):
+  """Jitted (init, advance) over a batch: init(model, g, task, keys) → learners;
+  advance(model, g, gains, task, bounds, learners) runs `chunk_steps` physics steps."""
+  init, step = make(cfg)
+
+  def run_chunk(model, g, gains, task, bounds, ln):
+    return jax.lax.scan(lambda l, _: (step(model, g, gains, task, bounds, l), None), ln, None,
+                        length=chunk_steps)[0]
+
+  def v_init(model, g, task, keys):
+    return jax.vmap(init, in_axes=(model_axes(model), 0, 0, 0))(model, g, task, keys)
+
+  def v_advance(model, g, gains, task, bounds, ln):
+    return jax.vmap(run_chunk, in_axes=(model_axes(model), 0, 0, 0, 0, 0))(model, g, gains, task, bounds, ln)
+
+  return jax.jit(v_init), jax.jit(v_advance, donate_argnums=5)
