@@ -175,8 +175,7 @@ def make(cfg: Config):
     done = ln.done | reached | (ended & (ln.trial >= cfg.max_trials))
     last = jax.tree.map(lambda a, b: jnp.where(ended, a, b), sim.metrics, ln.last)
     # A failed trial restarts from the standing start; a learner that is done walks on.
-    restart = live & fell
-    sim = jax.tree.map(lambda a, b: jnp.where(restart, b, a), sim, rollout.init(model, g, task))
+    sim = rollout.restart(model, sim, live & fell)
     return Learner(sim=sim, agent=ag, key=key, prev_x=prev_x, prev_a=prev_a,
                    trial=ln.trial + (ended & ~done), done=done,
                    trials_to_target=jnp.where(reached, ln.trial, ln.trials_to_target),
@@ -185,9 +184,10 @@ def make(cfg: Config):
   return init, step
 
 
-def batch_fns(cfg: Config, chunk_steps: int):
+def batch_fns(cfg: Config, chunk_steps: int, donate: bool = True):
   """Jitted (init, advance) over a batch: init(model, g, task, keys) → learners;
-  advance(model, g, gains, task, bounds, learners) runs `chunk_steps` physics steps."""
+  advance(model, g, gains, task, bounds, learners) runs `chunk_steps` physics steps
+  (donating the learners' buffers unless `donate` is False)."""
   init, step = make(cfg)
 
   def run_chunk(model, g, gains, task, bounds, ln):
@@ -200,4 +200,4 @@ def batch_fns(cfg: Config, chunk_steps: int):
   def v_advance(model, g, gains, task, bounds, ln):
     return jax.vmap(run_chunk, in_axes=(model_axes(model), 0, 0, 0, 0, 0))(model, g, gains, task, bounds, ln)
 
-  return jax.jit(v_init), jax.jit(v_advance, donate_argnums=5)
+  return jax.jit(v_init), jax.jit(v_advance, donate_argnums=5 if donate else ())

@@ -118,3 +118,47 @@ def time_series(rec_one, path, desired_speed, desired_hip_height, param_label="x
     ax.grid(alpha=0.3)
   axes[-1].set(xlabel="time (s)", xlim=(t[0], t[-1]))
   return _save(fig, path, title if n == len(t) else f"{title} (failed at {t[n]:.2f} s)")
+
+
+def learning_curves(curves: dict, path, target_s: float, limit: int, title="Learning curves"):
+  """Figs. 5/7/8/12: seconds walked per trial, median and quartile band across seeds, per
+  condition. `curves` maps a label to a (seeds, trials) array (NaN where not run); a learner
+  that reached the target counts as walking it in every later trial."""
+  fig = _figure(8.0, 4.5)
+  ax = fig.add_subplot()
+  for i, (label, c) in enumerate(curves.items()):
+    c = np.array(c, np.float64)
+    reached = np.maximum.accumulate(np.nan_to_num(c, nan=0.0) >= target_s - 1e-6, axis=1)
+    c = np.where(reached & np.isnan(c), target_s, c)
+    trials = np.arange(1, c.shape[1] + 1)
+    with np.errstate(all="ignore"):
+      q25, q50, q75 = (np.nanpercentile(c, q, axis=0) for q in (25, 50, 75))
+    ok = ~np.isnan(q50)
+    ax.plot(trials[ok], q50[ok], color=f"C{i}", lw=1.5, label=f"{label} (median, n={c.shape[0]})")
+    ax.fill_between(trials[ok], q25[ok], q75[ok], color=f"C{i}", alpha=0.2, lw=0)
+  ax.axhline(target_s, color="0.4", ls="--", lw=1.0)
+  ax.set(xlabel="trial", ylabel="time walked (s)", xlim=(1, limit), ylim=(0, target_s * 1.05))
+  ax.legend(loc="upper left", fontsize="small")
+  ax.grid(alpha=0.3)
+  return _save(fig, path, f"{title} (band: quartiles; trial limit {limit})")
+
+
+def stride_sequences(log, trials, path, action_label="x_ha^f (m)", title="Actions and velocity per trial"):
+  """Fig. 6: the action and hip velocity ẋ⁺ at each stride start of chosen trials of one
+  learner. `log` is its (strides, 4) stride log: trial, time in trial, action value, ẋ⁺."""
+  log = np.asarray(log)
+  log = log[~np.isnan(log[:, 0])]
+  fig = _figure(8.0, 6.0)
+  axes = fig.subplots(2, 1, sharex=True)
+  for i, trial in enumerate(trials):
+    rows = log[log[:, 0] == trial]
+    if not len(rows):
+      continue
+    axes[0].step(rows[:, 1], rows[:, 2], where="post", color=f"C{i}", label=f"trial {trial}")
+    axes[1].plot(rows[:, 1], rows[:, 3], ".-", color=f"C{i}", ms=3, lw=0.8)
+  axes[0].set_ylabel(action_label)
+  axes[0].legend(fontsize="small", ncol=min(len(trials), 5))
+  axes[1].set(xlabel="time in trial (s)", ylabel="ẋ⁺ at stride start (m/s)")
+  for ax in axes:
+    ax.grid(alpha=0.3)
+  return _save(fig, path, title)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import pathlib
 from typing import NamedTuple, Sequence
 
@@ -69,8 +70,9 @@ class RobotParams:
       if f.name == "name":
         continue
       v = getattr(self, f.name)
-      if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+      if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
         raise ValueError(f"robot {self.name!r}: {f.name} must be a positive finite number, got {v!r}")
+      object.__setattr__(self, f.name, float(v))
     if self.desired_hip_height * 1.0 >= self.ankle_height + self.thigh_length + self.shin_length:
       raise ValueError(
           f"robot {self.name!r}: desired_hip_height {self.desired_hip_height} is out of the leg's reach "
@@ -102,8 +104,8 @@ def get_robot(name: str, mass_scale: float = 1.0, length_scale: float = 1.0) -> 
   if name not in ROBOTS:
     raise ValueError(f"robot: unknown robot {name!r}; known: {', '.join(ROBOTS)}")
   for field, v in (("mass_scale", mass_scale), ("length_scale", length_scale)):
-    if not math.isfinite(v) or v <= 0:
-      raise ValueError(f"{field} must be positive, got {v}")
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
+      raise ValueError(f"{field} must be a positive number, got {v!r}")
   return ROBOTS[name].scaled(mass_scale, length_scale)
 
 
@@ -195,17 +197,21 @@ def build_model(p: RobotParams) -> mujoco.MjModel:
 
 
 def stack_models(models: Sequence[mujoco.MjModel]) -> mjx.Model:
-  """One batched mjx.Model (leading axis = variant) from compiled variants of one robot.
+  """One batched mjx.Model (leading axis = instance) from compiled variants of one layout.
 
-  Only `jax.Array` leaves are stacked; numpy (static) fields come from the first variant,
-  since some (e.g. `geom_rbound_hfield`) differ between variants but are unused here.
+  Each distinct model (by identity) is put once and the batch gathers from those, so a batch
+  of many instances over few variants costs little. Only `jax.Array` leaves are stacked;
+  numpy (static) fields come from the first model, since some (e.g. `geom_rbound_hfield`)
+  may differ between variants but are unused here.
   """
   if not models:
     raise ValueError("stack_models: no models given")
-  ms = [mjx.put_model(m) for m in models]
-  leaves0, treedef = jax.tree.flatten(ms[0])
-  all_leaves = [jax.tree.flatten(m)[0] for m in ms]
-  stacked = [jnp.stack([l[i] for l in all_leaves]) if isinstance(x, jax.Array) else x
+  unique, index = {}, []
+  for m in models:
+    index.append(unique.setdefault(id(m), (len(unique), m))[0])
+  puts = [jax.tree.flatten(mjx.put_model(m)) for _, m in unique.values()]
+  (leaves0, treedef), index = puts[0], np.asarray(index)
+  stacked = [jnp.asarray(np.stack([np.asarray(p[0][i]) for p in puts])[index]) if isinstance(x, jax.Array) else x
              for i, x in enumerate(leaves0)]
   return jax.tree.unflatten(treedef, stacked)
 

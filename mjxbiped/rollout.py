@@ -43,6 +43,8 @@ class Sim(NamedTuple):
   data: mjx.Data
   gait: ctl.GaitState
   metrics: Metrics
+  qpos0: jax.Array  # the standing start, kept to restart from
+  qvel0: jax.Array
 
 
 class Record(NamedTuple):
@@ -64,12 +66,21 @@ def failed(bounds: Bounds, qpos, qvel):
 
 
 def init(model: mjx.Model, g: Geometry, task: ctl.Task) -> Sim:
-  qpos, qvel = ctl.standing_start(g, task)
+  return start(model, *ctl.standing_start(g, task))
+
+
+def start(model: mjx.Model, qpos, qvel) -> Sim:
+  """A fresh walk from (qpos, qvel)."""
   data = mjx.make_data(model).replace(qpos=qpos, qvel=qvel)
   f = jnp.float32(0.0)
   metrics = Metrics(alive=jnp.bool_(True), walked=jnp.int32(0), x_start=qpos[0], x_last=qpos[0],
                     hip_z_time=f, steps=jnp.int32(0), step_sum=f, last_step=f)
-  return Sim(data=data, gait=ctl.init_gait(), metrics=metrics)
+  return Sim(data=data, gait=ctl.init_gait(), metrics=metrics, qpos0=qpos, qvel0=qvel)
+
+
+def restart(model: mjx.Model, sim: Sim, where) -> Sim:
+  """`sim` put back at its standing start where `where` holds."""
+  return jax.tree.map(lambda a, b: jnp.where(where, b, a), sim, start(model, sim.qpos0, sim.qvel0))
 
 
 def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, pparams, sim: Sim):
@@ -86,14 +97,13 @@ def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, ppara
   # A diverged instance is put back at its standing start, so NaN never reaches the metrics
   # or the solver's warm start; it stays failed.
   diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
-  restart = init(model, g, task).data
-  d = jax.tree.map(lambda a, b: jnp.where(diverged, b, a), d, restart)
+  d = jax.tree.map(lambda a, b: jnp.where(diverged, b, a), d, start(model, sim.qpos0, sim.qvel0).data)
   m = Metrics(alive=alive, walked=m.walked + alive, x_start=m.x_start,
               x_last=jnp.where(alive, d.qpos[0], m.x_last),
               hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[1] * dt, 0.0),
               steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0),
               last_step=jnp.where(counted, events.step_length, m.last_step))
-  return Sim(d, gait, m), events, fell
+  return sim._replace(data=d, gait=gait, metrics=m), events, fell
 
 
 def simulate(action: str, policy: Callable, n_steps: int, record_every: int = 0):

@@ -47,31 +47,48 @@ class Instance:
 
 
 def _stack(trees):
-  return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x, jnp.float32) for x in xs]), *trees)
+  """Stacks pytrees of host numbers into one pytree of float32 device arrays."""
+  return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x, np.float32) for x in xs])), *trees)
 
 
 def build_batch(instances: Sequence[Instance]):
-  """(model, geometry, gains, task) with a leading batch axis, one entry per instance."""
+  """(model, geometry, gains, task, dt) with a leading batch axis, one entry per instance.
+
+  Each distinct (robot, mass scale, length scale) is compiled once; instances gather from them.
+  """
   if not instances:
     raise ValueError("no instances to run")
   for inst in instances:
     inst.validate()
-  variants = {}
+  variants, index = {}, []
   for inst in instances:
     key = (inst.robot, inst.mass_scale, inst.length_scale)
     if key not in variants:
-      variants[key] = robots.build_model(robots.get_robot(*key))
-  models = [variants[(i.robot, i.mass_scale, i.length_scale)] for i in instances]
-  model = robots.stack_models(models)
-  geoms = [robots.geometry(robots.get_robot(i.robot, i.mass_scale, i.length_scale)) for i in instances]
-  gains = [ctl.GAINS[i.robot] for i in instances]
-  tasks = [ctl.Task(swing_time=i.swing_time, step_length=i.step_length, desired_speed=i.desired_speed,
-                    initial_speed=i.initial_speed, ankle_control=float(i.ankle_control)) for i in instances]
-  return model, _stack(geoms), _stack(gains), _stack(tasks), float(models[0].opt.timestep)
+      p = robots.get_robot(*key)
+      variants[key] = (len(variants), robots.build_model(p), robots.geometry(p, xp=np), ctl.GAINS[inst.robot])
+    index.append(variants[key][0])
+  index = np.asarray(index)
+  _, models, geoms, gains = zip(*variants.values())
+  pick = lambda trees: jax.tree.map(lambda x: x[index], _stack(trees))
+  model = robots.stack_models([models[i] for i in index])
+  field = lambda f, cast=float: np.asarray([cast(getattr(i, f)) for i in instances], np.float32)
+  task = ctl.Task(swing_time=field("swing_time"), step_length=field("step_length"),
+                  desired_speed=field("desired_speed"), initial_speed=field("initial_speed"),
+                  ankle_control=field("ankle_control"))
+  return model, pick(geoms), pick(gains), jax.tree.map(jnp.asarray, task), float(models[0].opt.timestep)
 
 
-def s1_bounds(n: int) -> rollout.Bounds:
-  return _stack([rollout.Bounds(*rollout.S1_BOUNDS)] * n)
+def bounds(n: int, values=rollout.S1_BOUNDS) -> rollout.Bounds:
+  """Failure bounds (V_l, V_u, Z_l) for a batch of n."""
+  return rollout.Bounds(*(jnp.full((n,), v, jnp.float32) for v in values))
+
+
+def heuristic_inputs(instances: Sequence[Instance]):
+  """Arguments of `rollout.simulate`'s function for the LIP heuristic, and the time step."""
+  model, g, gains, task, dt = build_batch(instances)
+  coeffs = jnp.asarray([policies.LIP_COEFFS[i.robot] for i in instances], jnp.float32)
+  pp = jax.vmap(policies.lip_params)(g, gains, task, coeffs)
+  return (model, g, gains, task, bounds(len(instances)), pp), dt
 
 
 def run_heuristic(instances: Sequence[Instance], duration: float, record_every: int = 10):
@@ -81,13 +98,11 @@ def run_heuristic(instances: Sequence[Instance], duration: float, record_every: 
   """
   if not math.isfinite(duration) or duration <= 0:
     raise ValueError(f"duration must be positive, got {duration}")
-  model, g, gains, task, dt = build_batch(instances)
-  coeffs = jnp.asarray([policies.LIP_COEFFS[i.robot] for i in instances], jnp.float32)
-  pp = jax.vmap(policies.lip_params)(g, gains, task, coeffs)
+  args, dt = heuristic_inputs(instances)
   n_steps = int(round(duration / dt))
   record_every = min(record_every, n_steps) if record_every else 0
   fn = rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n_steps, record_every)
-  sim, rec = fn(model, g, gains, task, s1_bounds(len(instances)), pp)
+  sim, rec = fn(*args)
   metrics = rollout.summarize(jax.device_get(sim.metrics), dt)
   records = []
   for k, inst in enumerate(instances):

@@ -24,13 +24,22 @@ SF, M2 = "spring_flamingo", "m2"
 TABLE_TOTAL_MASS = {SF: 12.04, M2: 25.00}  # kg, Tables V and VI
 SCALES = [(1.0, 1.0), (1.3, 1.0), (1.0, 0.8), (0.7, 1.2)]
 BODIES = ("torso", "r_thigh", "r_shin", "r_foot", "l_thigh", "l_shin", "l_foot")
+# Both robots have thigh = shin length; this made-up one does not, so that a thigh/shin mix-up
+# (or any two parameters swapped) shows.
+UNEQUAL = "unequal"
+PARAMS = {SF: robots.ROBOTS[SF], M2: robots.ROBOTS[M2],
+          UNEQUAL: dataclasses.replace(
+              robots.ROBOTS[SF], name=UNEQUAL, body_mass=9.0, thigh_mass=0.6, shin_mass=0.35,
+              foot_mass=0.2, body_inertia=0.11, thigh_inertia=0.013, shin_inertia=0.008,
+              foot_inertia=0.0011, thigh_length=0.47, shin_length=0.38, ankle_height=0.05,
+              foot_length=0.17, desired_hip_height=0.76)}
 
 
 @pytest.fixture(scope="module")
 def models():
   """Compiled models keyed by (robot, mass_scale, length_scale); C compiles only, cheap."""
-  return {(name, ms, ls): robots.build_model(robots.get_robot(name, ms, ls))
-          for name in (SF, M2) for ms, ls in SCALES}
+  return {(name, ms, ls): robots.build_model(PARAMS[name].scaled(ms, ls))
+          for name in PARAMS for ms, ls in SCALES}
 
 
 def _body(m, name):
@@ -54,13 +63,13 @@ def test_compiles_with_table_total_mass(models, name):
                   rtol=1e-6)
 
 
-@pytest.mark.parametrize("name", [SF, M2])
+@pytest.mark.parametrize("name", [SF, M2, UNEQUAL])
 @pytest.mark.parametrize("ms,ls", SCALES)
 def test_body_parameters_match_params_times_scales(models, name, ms, ls):
   """Masses, inertias (× ms·ls²), COM offsets, link lengths and contact spheres (× ls) of the
   compiled model equal RobotParams × scales, to 1e-12 (float64 arithmetic only)."""
   m = models[(name, ms, ls)]
-  p = robots.ROBOTS[name]
+  p = PARAMS[name]
   mass = dict(torso=p.body_mass, thigh=p.thigh_mass, shin=p.shin_mass, foot=p.foot_mass)
   inertia = dict(torso=p.body_inertia, thigh=p.thigh_inertia, shin=p.shin_inertia, foot=p.foot_inertia)
   foot, heel = p.foot_length * ls, robots.ANKLE_FROM_HEEL * p.foot_length * ls
@@ -84,10 +93,11 @@ def test_body_parameters_match_params_times_scales(models, name, ms, ls):
     assert_allclose(m.geom_pos[_geom(m, f"{leg}_toe")], [foot - heel, 0, z], **tol)
     for end in ("heel", "toe"):
       assert_allclose(m.geom_size[_geom(m, f"{leg}_{end}")][0], robots.CONTACT_RADIUS, **tol)
-  assert_allclose(m.body_subtreemass[1], TABLE_TOTAL_MASS[name] * ms, rtol=1e-12)
+  total = p.body_mass + 2 * (p.thigh_mass + p.shin_mass + p.foot_mass)
+  assert_allclose(m.body_subtreemass[1], total * ms, rtol=1e-12)
 
 
-@pytest.mark.parametrize("name", [SF, M2])
+@pytest.mark.parametrize("name", [SF, M2, UNEQUAL])
 @pytest.mark.parametrize("ms,ls", SCALES[1:])
 def test_scaled_variants_have_compiled_derived_quantities(models, name, ms, ls):
   """Derived (compiler-computed) fields of a scaled build follow the scales exactly (rtol 1e-9):
@@ -166,7 +176,8 @@ def test_stack_models_slices_equal_own_models(stack_case):
     assert s.keys() == s0.keys()
     differ = {k for k in s if not _same(s[k], s0[k])}
     assert {k for k in differ if not k.startswith("name_")} <= allowed, differ
-  assert robots.model_axes(batched) is not None
+  axes = jax.tree.leaves(robots.model_axes(batched))
+  assert len(axes) == len(leaves_b) and set(axes) == {0}
 
 
 def test_stack_models_steps_like_own_models(stack_case):
@@ -190,6 +201,19 @@ def test_stack_models_steps_like_own_models(stack_case):
   # The variants really differ (else the test could not tell slices apart).
   assert np.abs(np.asarray(q_b[0] - q_b[1])).max() > 0.1
   assert np.abs(np.asarray(q_b[1] - q_b[2])).max() > 0.1
+
+
+def test_stack_models_repeated_models(stack_case):
+  """A batch may name one compiled model several times (instances sharing a variant): its
+  slices are that model's leaves, in the order given."""
+  own, own_mx, _, _ = stack_case
+  order = [2, 0, 2, 1, 0]
+  batched = robots.stack_models([own[i] for i in order])
+  leaves_b = jax.tree.leaves(batched)
+  for k, i in enumerate(order):
+    for lb, l in zip(leaves_b, jax.tree.leaves(own_mx[i])):
+      np.testing.assert_array_equal(np.asarray(lb[k]), np.asarray(l))
+      assert lb.dtype == l.dtype
 
 
 def test_stack_models_refuses_empty():

@@ -1,0 +1,128 @@
+"""A learning experiment: conditions × seeds as one batch of learners, run to completion in
+chunks, with progress, and written to one directory.
+
+A seed varies the learner's CMAC tiling offsets (drawn from `fold_in(key(base_seed), seed)`),
+so the same seed number gets the same tilings in every condition: conditions are compared
+on paired seeds.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import pathlib
+import time
+from typing import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxbiped import learn, rollout, walk
+
+SWEPT_FIELDS = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
+                "desired_speed", "ankle_control")
+
+
+@dataclasses.dataclass(frozen=True)
+class Learners:
+  """Who is in the batch: learner k runs `conditions[cond[k]]` with seed `seeds[k]`."""
+
+  conditions: tuple[walk.Instance, ...]
+  cond: tuple[int, ...]
+  seeds: tuple[int, ...]
+
+  @staticmethod
+  def grid(conditions: Sequence[walk.Instance], num_seeds: int, first_seed: int = 0) -> "Learners":
+    if num_seeds < 1:
+      raise ValueError(f"num_seeds must be at least 1, got {num_seeds}")
+    pairs = [(c, first_seed + s) for c in range(len(conditions)) for s in range(num_seeds)]
+    return Learners(tuple(conditions), tuple(p[0] for p in pairs), tuple(p[1] for p in pairs))
+
+  def __len__(self):
+    return len(self.cond)
+
+  def instances(self):
+    return [self.conditions[c] for c in self.cond]
+
+
+def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 10.0,
+        progress: Callable[[dict], None] | None = None):
+  """Runs every learner to its target or trial limit. Returns the final `learn.Learner` batch
+  (numpy) and run statistics."""
+  cfg.validate()
+  model, g, gains, task, dt = walk.build_batch(who.instances())
+  bounds = walk.bounds(len(who), cfg.impl.bounds)
+  keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(base_seed), s))(jnp.asarray(who.seeds))
+  chunk = max(1, int(round(chunk_s / dt)))
+  init, advance = learn.batch_fns(cfg, chunk)
+  t0 = time.perf_counter()
+  ln = init(model, g, task, keys)
+  steps = 0
+  while True:
+    t = time.perf_counter()
+    ln = advance(model, g, gains, task, bounds, ln)
+    done = np.asarray(ln.done)
+    steps += chunk
+    info = dict(sim_s=steps * dt, wall_s=time.perf_counter() - t0, learners=len(who),
+                done=int(done.sum()), succeeded=int((np.asarray(ln.trials_to_target) > 0).sum()),
+                trials=int(np.asarray(ln.trial).sum() - (~done).sum()),
+                steps_per_s=len(who) * chunk / (time.perf_counter() - t))
+    if progress:
+      progress(info)
+    if done.all():
+      break
+  info.update(total_physics_steps=steps * len(who), dt=dt)
+  return jax.device_get(ln), info
+
+
+def summary(cfg: learn.Config, who: Learners, ln, dt: float) -> list[dict]:
+  """One record per learner: seed, swept values, trials_to_target (None if not reached),
+  success, and the last trial's walking metrics (the walking core's names)."""
+  walking = rollout.summarize(ln.last, dt)
+  out = []
+  for k in range(len(who)):
+    inst = who.conditions[who.cond[k]]
+    ttt = int(ln.trials_to_target[k])
+    rec = dict(learner=k, seed=who.seeds[k], condition=who.cond[k], implementation=cfg.implementation,
+               **{f: getattr(inst, f) for f in SWEPT_FIELDS},
+               trials_to_target=ttt if ttt > 0 else None, success=ttt > 0,
+               trials_run=int(np.sum(~np.isnan(ln.curve[k]))), max_trials=cfg.max_trials)
+    rec.update({key: (bool(v[k]) if v.dtype == bool else int(v[k]) if key == "steps" else float(v[k]))
+                for key, v in walking.items()})
+    out.append(rec)
+  return out
+
+
+def write_curves(path: pathlib.Path, who: Learners, ln):
+  """learning_curves.csv in long form: one row per learner and trial run."""
+  with open(path, "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["learner", "seed", "condition", "trial", "walked_s", *SWEPT_FIELDS])
+    for k in range(len(who)):
+      inst = who.conditions[who.cond[k]]
+      for t, v in enumerate(ln.curve[k]):
+        if not np.isnan(v):
+          w.writerow([k, who.seeds[k], who.cond[k], t + 1, f"{v:.3f}", *(getattr(inst, f) for f in SWEPT_FIELDS)])
+
+
+def write_json(path: pathlib.Path, obj):
+  path.write_text(json.dumps(obj, indent=1, default=lambda v: v.item() if isinstance(v, np.generic) else str(v)))
+
+
+# Named presets: the rows of SPEC §4, and a small default sweep for a 2-core CPU.
+# Each maps command-line option names to their values (swept options in the one syntax).
+PRESETS = {
+    "default": dict(implementation="s1", robot="spring_flamingo", swing_time="0.3", ankle_control="on,off",
+                    num_seeds=4, max_trials=20),
+    "s1": dict(implementation="s1", robot="spring_flamingo", swing_time="0.3", ankle_control="on",
+               num_seeds=64, max_trials=100),
+    "s1_limp": dict(implementation="s1", robot="spring_flamingo", swing_time="0.3", ankle_control="off",
+                    num_seeds=64, max_trials=100),
+    "s1_swing_sweep": dict(implementation="s1", robot="spring_flamingo", swing_time="0.2,0.3,0.4,0.5",
+                           initial_speed="0", ankle_control="on", num_seeds=64, max_trials=150),
+    "s2_sf": dict(implementation="s2", robot="spring_flamingo", step_length="0.3", num_seeds=64, max_trials=100),
+    "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=100),
+    "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100),
+}

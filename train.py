@@ -1,0 +1,152 @@
+"""Trains batches of CMAC Q-learners to walk (paper §VI) and writes one directory per run.
+
+  python train.py                                  # small default sweep (≤ 5 min on 2 CPU cores)
+  python train.py --preset s1 --out runs/s1        # a row of SPEC §4: s1, s1_limp, s1_swing_sweep,
+                                                   # s2_sf, s2_m2, s3_m2
+  python train.py --preset s1 --swing-time 0.2:0.5:4 --ankle-control on,off --num-seeds 32
+
+Swept options take a value `v`, a list `a,b,c` or a range `LO:HI:N`; several form their
+Cartesian product, times --num-seeds, and all learners run as one batch (on the GPU when
+there is one). Writes DIR/config.json, summary.json (one record per learner),
+learning_curves.csv (long form), stats.json and plots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from importlib import metadata
+
+import jax
+import numpy as np
+
+from mjxbiped import cli, experiment, learn, plots, stats
+
+LEARN_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
+               "desired_speed", "ankle_control")
+
+
+def parse_args(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  ap.add_argument("--preset", default="default", help=f"one of {', '.join(experiment.PRESETS)}")
+  ap.add_argument("--out", default=None, help="output directory (default runs/PRESET)")
+  ap.add_argument("--overwrite", action="store_true", help="replace the results of an earlier run in --out")
+  ap.add_argument("--implementation", default=None, help="s1 (learn foot placement), s2, s3 (learn swing time)")
+  ap.add_argument("--num-seeds", type=int, default=None, help="learners per condition")
+  ap.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed, first-seed + 1, ...")
+  ap.add_argument("--base-seed", type=int, default=0, help="root of every learner's random key")
+  ap.add_argument("--max-trials", type=int, default=None, help="trial limit per learner")
+  ap.add_argument("--tilings", type=int, default=None, help="CMAC tilings")
+  ap.add_argument("--tile-widths", default=None, help="CMAC tile widths of ẋ⁺, x_ha⁺, l_step⁺ (m/s, m, m)")
+  ap.add_argument("--action-tile", type=int, default=None, help="CMAC tile width along the action, in actions")
+  ap.add_argument("--alpha", type=float, default=None, help="CMAC step size")
+  ap.add_argument("--epsilon", type=float, default=None, help="ε-greedy exploration (0: greedy)")
+  ap.add_argument("--chunk-seconds", type=float, default=10.0, help="simulated seconds between progress reports")
+  ap.add_argument("--log-learner", type=int, default=0, help="learner whose actions are plotted per trial (Fig. 6)")
+  for name in LEARN_SWEPT:
+    _, default, help_ = cli.SWEPT[name]
+    ap.add_argument("--" + name.replace("_", "-"), dest=name, default=None, help=f"{help_} [swept; default {default}]")
+  return ap.parse_args(argv)
+
+
+def resolve(args):
+  """Preset values under the command line's; returns (learn.Config, experiment.Learners, options)."""
+  if args.preset not in experiment.PRESETS:
+    raise ValueError(f"--preset: unknown preset {args.preset!r}; known: {', '.join(experiment.PRESETS)}")
+  preset = experiment.PRESETS[args.preset]
+  opt = {k: v for k, v in vars(args).items()}
+  for k, v in preset.items():
+    if opt.get(k) is None:
+      opt[k] = v
+  for name in LEARN_SWEPT:
+    if opt[name] is None:
+      opt[name] = cli.SWEPT[name][1]
+  base = learn.Config()
+  layout = base.cmac
+  if opt["tile_widths"] is not None:
+    widths = tuple(float(w) for w in str(opt["tile_widths"]).split(","))
+    if len(widths) != 3:
+      raise ValueError(f"--tile-widths: expected 3 comma-separated widths, got {opt['tile_widths']!r}")
+    layout = dataclasses.replace(layout, width=widths)
+  if opt["tilings"] is not None:
+    layout = dataclasses.replace(layout, n_tilings=opt["tilings"])
+  if opt["action_tile"] is not None:
+    layout = dataclasses.replace(layout, action_tile=opt["action_tile"])
+  cfg = learn.Config(implementation=opt["implementation"] or "s1", cmac=layout,
+                     max_trials=opt["max_trials"] or base.max_trials,
+                     alpha=base.alpha if opt["alpha"] is None else opt["alpha"],
+                     epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"]).validate()
+  ns = argparse.Namespace(**{n: str(opt[n]) for n in LEARN_SWEPT})
+  conditions, swept = cli.instances_from_args(ns)
+  who = experiment.Learners.grid(conditions, opt["num_seeds"] or 1, args.first_seed)
+  if not 0 <= args.log_learner < len(who):
+    raise ValueError(f"--log-learner must lie in [0, {len(who) - 1}], got {args.log_learner}")
+  if not args.chunk_seconds > 0:
+    raise ValueError(f"--chunk-seconds must be positive, got {args.chunk_seconds}")
+  opt["out"] = opt["out"] or f"runs/{args.preset}"
+  return cfg, who, swept, opt
+
+
+def condition_label(inst, swept):
+  varied = [n for n, v in swept.items() if len(v) > 1]
+  return ", ".join(f"{n}={getattr(inst, n)}" for n in varied) or inst.robot
+
+
+def main(argv=None):
+  args = parse_args(argv)
+  try:
+    cfg, who, swept, opt = resolve(args)
+    out = cli.prepare_out(opt["out"], ["summary.json", "config.json"], args.overwrite)
+  except ValueError as e:
+    sys.exit(f"train.py: error: {e}")
+
+  dev = jax.devices()[0]
+  print(f"preset {args.preset}: {len(who.conditions)} condition(s) × {opt['num_seeds']} seed(s) = {len(who)} "
+        f"learners, {cfg.implementation}, ≤ {cfg.max_trials} trials each, on {dev.platform} ({dev.device_kind})",
+        flush=True)
+  experiment.write_json(out / "config.json", dict(
+      preset=args.preset, options=opt, learn=dataclasses.asdict(cfg), implementation=dataclasses.asdict(cfg.impl),
+      conditions=[dataclasses.asdict(c) for c in who.conditions], seeds=sorted(set(who.seeds)),
+      seed_varies="CMAC tiling offsets, from fold_in(key(base_seed), seed)",
+      device=f"{dev.platform} ({dev.device_kind})",
+      versions={p: metadata.version(p) for p in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "optax")}))
+
+  def progress(i):
+    print(f"  sim {i['sim_s']:7.0f} s | wall {i['wall_s']:6.0f} s | trials {i['trials']:6d} | "
+          f"done {i['done']}/{i['learners']} | reached 100 s {i['succeeded']} | {i['steps_per_s']:.3g} steps/s",
+          flush=True)
+
+  ln, info = experiment.run(cfg, who, args.base_seed, args.chunk_seconds, progress)
+  records = experiment.summary(cfg, who, ln, info["dt"])
+  experiment.write_json(out / "summary.json", records)
+  experiment.write_curves(out / "learning_curves.csv", who, ln)
+
+  by_cond = {}
+  for c, inst in enumerate(who.conditions):
+    ks = [k for k in range(len(who)) if who.cond[k] == c]
+    ttt = [records[k]["trials_to_target"] for k in ks]
+    by_cond[condition_label(inst, swept)] = dict(
+        condition=dataclasses.asdict(inst), **stats.describe(ttt, cfg.max_trials, within=90),
+        mean_speed_mps=float(np.mean([records[k]["mean_speed_mps"] for k in ks if records[k]["success"]] or [np.nan])),
+        learners=ks)
+  experiment.write_json(out / "stats.json", dict(run=info, conditions=by_cond))
+  print(f"done in {info['wall_s']:.0f} s wall, {info['total_physics_steps'] / info['wall_s']:.3g} physics steps/s")
+  for label, s in by_cond.items():
+    print(f"  {label:30s} reached 100 s: {s['success']:.0%}  median {s['median']:g}  p90 {s['p90']:g} trials "
+          f"(censored at {cfg.max_trials} + 1)")
+
+  curves = {label: ln.curve[s["learners"]] for label, s in by_cond.items()}
+  plots.learning_curves(curves, out / "learning_curves.png", cfg.target_s, cfg.max_trials,
+                        title=f"{args.preset}: {cfg.implementation}")
+  k = args.log_learner
+  ran = int(np.sum(~np.isnan(ln.curve[k])))
+  chosen = sorted({t for t in (1, 5, 10, 15, ran - 1, ran) if 1 <= t <= ran})
+  label = "u: x_ha^f (m)" if cfg.impl.action == "foot_x" else "u: T_s (s)"
+  plots.stride_sequences(ln.log[k], chosen, out / "stride_sequences.png", action_label=label,
+                         title=f"learner {k} (seed {who.seeds[k]}): actions and ẋ⁺ per stride")
+  print(f"results in {out}")
+
+
+if __name__ == "__main__":
+  main()
