@@ -70,7 +70,8 @@ class Config:
   alpha: float = 1.0
   epsilon: float = 0.0
   random_offsets: bool = True  # the seed draws the tiling offsets
-  stride_log: int = 512  # strides logged per learner (trial, time, action, ẋ⁺) for Fig. 6
+  stride_log: int = 1024  # strides logged per learner (trial, time, action, ẋ⁺) for Fig. 6 ...
+  stride_log_window: float = 20.0  # ... from the first seconds of each trial only
 
   @property
   def impl(self) -> Implementation:
@@ -168,7 +169,7 @@ def make(cfg: Config):
     curve = ln.curve.at[i].set(jnp.where(ended, walked * dt, ln.curve[i]))
     log, log_n = ln.log, ln.log_n
     if cfg.stride_log:
-      logged = live & ev.stride_start & (log_n < cfg.stride_log)
+      logged = live & ev.stride_start & (log_n < cfg.stride_log) & (ln.sim.data.time < cfg.stride_log_window)
       row = jnp.stack([ln.trial.astype(jnp.float32), ln.sim.data.time, actions[a_new], ev.obs.speed])
       j = jnp.minimum(log_n, cfg.stride_log - 1)
       log, log_n = log.at[j].set(jnp.where(logged, row, log[j])), log_n + logged
