@@ -43,6 +43,8 @@ def parse_args(argv=None):
   ap.add_argument("--alpha", type=float, default=None, help="CMAC step size")
   ap.add_argument("--epsilon", type=float, default=None, help="ε-greedy exploration (0: greedy)")
   ap.add_argument("--chunk-seconds", type=float, default=10.0, help="simulated seconds between progress reports")
+  ap.add_argument("--max-wall-seconds", type=float, default=None,
+                  help="stop after this much wall time; learners not done then count as not reached")
   ap.add_argument("--log-learner", type=int, default=0, help="learner whose actions are plotted per trial (Fig. 6)")
   for name in LEARN_SWEPT:
     _, default, help_ = cli.SWEPT[name]
@@ -117,7 +119,10 @@ def main(argv=None):
           f"done {i['done']}/{i['learners']} | reached 100 s {i['succeeded']} | {i['steps_per_s']:.3g} steps/s",
           flush=True)
 
-  ln, info = experiment.run(cfg, who, args.base_seed, args.chunk_seconds, progress)
+  ln, info = experiment.run(cfg, who, args.base_seed, args.chunk_seconds, progress, args.max_wall_seconds)
+  if info["stopped_early"]:
+    print(f"stopped at the wall-time limit: {info['learners'] - info['done']} learner(s) not done "
+          "(their trials_to_target is null; stats.json records stopped_early)")
   records = experiment.summary(cfg, who, ln, info["dt"])
   experiment.write_json(out / "summary.json", records)
   experiment.write_curves(out / "learning_curves.csv", who, ln)

@@ -48,9 +48,10 @@ class Learners:
 
 
 def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 10.0,
-        progress: Callable[[dict], None] | None = None):
-  """Runs every learner to its target or trial limit. Returns the final `learn.Learner` batch
-  (numpy) and run statistics."""
+        progress: Callable[[dict], None] | None = None, max_wall_s: float | None = None):
+  """Runs every learner to its target or trial limit (or until `max_wall_s` has passed, when
+  `info["stopped_early"]` says so). Returns the final `learn.Learner` batch (numpy) and run
+  statistics."""
   cfg.validate()
   model, g, gains, task, dt = walk.build_batch(who.instances())
   bounds = walk.bounds(len(who), cfg.impl.bounds)
@@ -71,9 +72,10 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
                 steps_per_s=len(who) * chunk / (time.perf_counter() - t))
     if progress:
       progress(info)
-    if done.all():
+    stopped = max_wall_s is not None and info["wall_s"] > max_wall_s
+    if done.all() or stopped:
       break
-  info.update(total_physics_steps=steps * len(who), dt=dt)
+  info.update(total_physics_steps=steps * len(who), dt=dt, stopped_early=bool(not done.all()))
   return jax.device_get(ln), info
 
 
@@ -87,7 +89,7 @@ def summary(cfg: learn.Config, who: Learners, ln, dt: float) -> list[dict]:
     ttt = int(ln.trials_to_target[k])
     rec = dict(learner=k, seed=who.seeds[k], condition=who.cond[k], implementation=cfg.implementation,
                **{f: getattr(inst, f) for f in SWEPT_FIELDS},
-               trials_to_target=ttt if ttt > 0 else None, success=ttt > 0,
+               trials_to_target=ttt if ttt > 0 else None, success=ttt > 0, done=bool(ln.done[k]),
                trials_run=int(np.sum(~np.isnan(ln.curve[k]))), max_trials=cfg.max_trials)
     rec.update({key: (bool(v[k]) if v.dtype == bool else int(v[k]) if key == "steps" else float(v[k]))
                 for key, v in walking.items()})
