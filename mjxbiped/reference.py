@@ -21,7 +21,8 @@ _DIVERGED = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN
 
 
 def default_solver(m: mujoco.MjModel) -> mujoco.MjModel:
-  """Sets MuJoCo's default solver settings on `m` (Newton 100 / line search 50, eulerdamp on)."""
+  """Sets MuJoCo's default solver settings on `m` (Newton 100 / line search 50, eulerdamp on)
+  and returns it."""
   m.opt.iterations, m.opt.ls_iterations = 100, 50
   m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
   return m

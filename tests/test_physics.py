@@ -24,7 +24,7 @@ from mujoco import mjx
 from numpy.testing import assert_allclose
 
 from mjxbiped import controller as ctl
-from mjxbiped import policies, robots
+from mjxbiped import policies, reference, robots
 
 ROBOT = "spring_flamingo"
 N = 200
@@ -35,13 +35,6 @@ FAST_WINDOW = 150  # open-loop comparison window of the fast options: single sup
 
 def _task():
   return ctl.Task(*(jnp.float32(v) for v in (0.3, 0.3, 0.7, 0.4, 1.0)))
-
-
-def _converged(m):
-  """`m` with MuJoCo's default solver iterations and the implicit Euler damping term on."""
-  m.opt.iterations, m.opt.ls_iterations = 100, 50
-  m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
-  return m
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +121,7 @@ def fast(setup, recorded):
 def converged(setup, recorded):
   """Converged solver options: C replays the recorded torques open loop, and so does MJX."""
   p, _, _, qpos0, qvel0 = setup
-  m = _converged(robots.build_model(p))
+  m = reference.default_solver(robots.build_model(p))
   c = _c_states(m, qpos0, qvel0, torques=recorded["ctrl"])
   open_loop, forced = _mjx_runs(m, c, qpos0, qvel0)
   return c, open_loop, forced
