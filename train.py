@@ -67,7 +67,10 @@ def resolve(args):
   base = learn.Config()
   layout = base.cmac
   if opt["tile_widths"] is not None:
-    widths = tuple(float(w) for w in str(opt["tile_widths"]).split(","))
+    try:
+      widths = tuple(float(w) for w in str(opt["tile_widths"]).split(","))
+    except ValueError:
+      raise ValueError(f"--tile-widths: expected 3 comma-separated numbers, got {opt['tile_widths']!r}") from None
     if len(widths) != 3:
       raise ValueError(f"--tile-widths: expected 3 comma-separated widths, got {opt['tile_widths']!r}")
     layout = dataclasses.replace(layout, width=widths)
@@ -76,12 +79,12 @@ def resolve(args):
   if opt["action_tile"] is not None:
     layout = dataclasses.replace(layout, action_tile=opt["action_tile"])
   cfg = learn.Config(implementation=opt["implementation"] or "s1", cmac=layout,
-                     max_trials=opt["max_trials"] or base.max_trials,
+                     max_trials=base.max_trials if opt["max_trials"] is None else opt["max_trials"],
                      alpha=base.alpha if opt["alpha"] is None else opt["alpha"],
                      epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"]).validate()
   ns = argparse.Namespace(**{n: str(opt[n]) for n in LEARN_SWEPT})
   conditions, swept = cli.instances_from_args(ns)
-  who = experiment.Learners.grid(conditions, opt["num_seeds"] or 1, args.first_seed)
+  who = experiment.Learners.grid(conditions, 1 if opt["num_seeds"] is None else opt["num_seeds"], args.first_seed)
   if not 0 <= args.log_learner < len(who):
     raise ValueError(f"--log-learner must lie in [0, {len(who) - 1}], got {args.log_learner}")
   if not args.chunk_seconds > 0:

@@ -58,6 +58,8 @@ def make_spec(low: Sequence[float], high: Sequence[float], width: Sequence[float
   if not (len(low) == len(high) == len(width)) or not low:
     raise ValueError(f"cmac: low, high and width need one entry per input, got {len(low)}, {len(high)}, {len(width)}")
   for i, (lo, hi, w) in enumerate(zip(low, high, width)):
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+      raise ValueError(f"cmac: input {i}: low and high must be finite, got {lo}, {hi}")
     if not hi > lo:
       raise ValueError(f"cmac: input {i}: high {hi} must exceed low {lo}")
     if not w > 0:

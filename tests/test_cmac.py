@@ -85,6 +85,8 @@ def sample_inputs(spec, rng, n):
 
 
 v_indices = jax.jit(jax.vmap(cmac.indices, in_axes=(None, None, 0, 0)), static_argnums=0)
+j_q_value = jax.jit(cmac.q_value, static_argnums=0)
+j_q_values = jax.jit(cmac.q_values, static_argnums=0)
 
 
 def offsets_of(kind, spec, seed=0):
@@ -279,9 +281,9 @@ def test_q_values(layout):
   xs, _ = sample_inputs(spec, rng, 5)
   w = np.asarray(weights)
   for x in xs:
-    q = np.asarray(cmac.q_values(spec, weights, offsets, jnp.asarray(x)))
+    q = np.asarray(j_q_values(spec, weights, offsets, jnp.asarray(x)))
     assert q.shape == (spec.n_actions,)
-    each = np.asarray([cmac.q_value(spec, weights, offsets, jnp.asarray(x), a) for a in range(spec.n_actions)])
+    each = np.asarray([j_q_value(spec, weights, offsets, jnp.asarray(x), a) for a in range(spec.n_actions)])
     np.testing.assert_allclose(q, each, rtol=1e-6, atol=1e-6)
     by_numpy = np.asarray([w[np_indices(spec, offsets, x, a)].astype(np.float64).sum()
                            for a in range(spec.n_actions)])

@@ -1,0 +1,277 @@
+"""Learning to walk end to end on CPU (a short target so it finishes fast), the trial
+bookkeeping of a batch of learners, and bad configurations refused before anything compiles."""
+
+import csv
+import dataclasses
+import re
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import train
+from mjxbiped import agent, experiment, learn, walk
+
+TARGET_S = 5.0
+CFG = learn.Config(implementation="s1", max_trials=12, target_s=TARGET_S)
+# Ankle control on (as the paper's S1) and a limp ankle, which learns more slowly: within 12
+# trials the first reaches 5 s and the second, on these seeds, uses up its trial limit, so
+# both ways of being done are exercised.
+WHO = experiment.Learners.grid([walk.Instance(), walk.Instance(ankle_control=False)], num_seeds=2)
+ON = [k for k in range(len(WHO)) if WHO.cond[k] == 0]
+LIMP = [k for k in range(len(WHO)) if WHO.cond[k] == 1]
+CHUNK_S = 5.0
+REAL_RUN = experiment.run  # kept: `no_compile` replaces experiment.run
+
+
+def frozen_view(ln):
+  """What a done learner must no longer change."""
+  return jax.device_get(dict(trial=ln.trial, done=ln.done, ttt=ln.trials_to_target, curve=ln.curve,
+                             weights=ln.agent.weights, log=ln.log, log_n=ln.log_n, last_walked=ln.last.walked))
+
+
+def run_recorded(cfg, who):
+  """experiment.run, keeping the batch after every chunk and the jitted advance for later."""
+  rec = dict(snapshots=[])
+  real = learn.batch_fns
+
+  def batch_fns(cfg_, chunk_steps, donate=True):
+    init, advance = real(cfg_, chunk_steps, donate)
+
+    def recorded(*args):
+      out = advance(*args)
+      rec["snapshots"].append(frozen_view(out))
+      rec["args"] = args[:5]
+      rec["advance"] = advance
+      return out
+    return init, recorded
+
+  with pytest.MonkeyPatch.context() as mp:
+    mp.setattr(learn, "batch_fns", batch_fns)
+    ln, info = experiment.run(cfg, who, chunk_s=CHUNK_S)
+  return ln, info, rec
+
+
+@pytest.fixture(scope="module")
+def trained():
+  return run_recorded(CFG, WHO)
+
+
+@pytest.fixture(scope="module")
+def not_learning():
+  """The same batch with every TD update dropped: the contrast to `trained`."""
+  def no_update(spec, state, hyper, x, action, tgt, apply):
+    return state, jnp.float32(0.0)
+  with pytest.MonkeyPatch.context() as mp:
+    mp.setattr(agent, "learn", no_update)
+    return run_recorded(dataclasses.replace(CFG, max_trials=3), WHO)
+
+
+# --- learning ---------------------------------------------------------------------------------
+
+
+def improved(curve):
+  """Later trials walk longer than the first: the best at least twice as long, and on average
+  longer (a learner avoids the actions that led to falls)."""
+  ran = curve[~np.isnan(curve)]
+  first, later = ran[0], ran[1:]
+  return later.max() >= 2 * first and later.mean() > first
+
+
+def test_walking_improves_over_trials(trained):
+  ln, info, _ = trained
+  curve = ln.curve
+  first = curve[:, 0]
+  # Trial 1 runs on all-zero weights: every stride takes action 0 (ties go to the first), so
+  # the seed's tilings do not matter yet and trial 1 is the same for every seed of a condition.
+  for ks in (ON, LIMP):
+    assert np.all(first[ks] == first[ks[0]]), first
+    assert first[ks[0]] < 1.0  # foot placement 0 falls within a second
+  for k in range(len(WHO)):
+    assert improved(curve[k]), (k, curve[k])
+  # With the ankle on, every learner reaches the target, over 5 times trial 1's walk.
+  for k in ON:
+    assert 1 < ln.trials_to_target[k] <= CFG.max_trials, curve[k]
+    assert curve[k, ln.trials_to_target[k] - 1] >= TARGET_S - 1e-3
+  assert not info["stopped_early"]
+
+
+def test_without_updates_every_trial_repeats_the_first(trained, not_learning):
+  """The improvement comes from the TD updates: dropping them, each trial (a fresh standing
+  start, greedy on unchanged weights) walks exactly as the first did."""
+  ln0, info0, _ = not_learning
+  ln, _, _ = trained
+  assert np.all(ln0.done) and np.all(ln0.trials_to_target == 0) and np.all(ln0.trial == 3)
+  np.testing.assert_array_equal(ln0.curve, np.repeat(ln0.curve[:, :1], 3, axis=1))
+  np.testing.assert_array_equal(ln0.curve[:, 0], ln.curve[:, 0])
+  np.testing.assert_array_equal(ln0.agent.weights, 0.0)
+  assert not any(improved(c) for c in ln0.curve)  # the criterion of learning can fail
+
+
+# --- bookkeeping ------------------------------------------------------------------------------
+
+
+def test_curves_and_trials_to_target(trained):
+  ln, _, _ = trained
+  assert np.all(ln.done)
+  for k in range(len(WHO)):
+    c, n, ttt = ln.curve[k], int(ln.trial[k]), int(ln.trials_to_target[k])
+    assert np.all(np.isfinite(c[:n])) and np.all(np.isnan(c[n:])), (n, c)
+    assert np.all(c[:n] > 0)
+    reached = np.flatnonzero(c >= TARGET_S - 1e-3)
+    if ttt:
+      # The first trial walking the target, and the last one run: the learner stops there.
+      assert reached[0] + 1 == ttt == n, (ttt, c)
+      np.testing.assert_allclose(c[ttt - 1], TARGET_S, atol=0.003)
+      assert np.all(c[: ttt - 1] < TARGET_S)
+    else:
+      assert reached.size == 0 and n == CFG.max_trials, c
+  assert all(ln.trials_to_target[k] > 0 for k in ON)
+  assert all(ln.trials_to_target[k] == 0 for k in LIMP), "expected the limp ankle to use up its trials"
+
+
+def test_done_learners_stop_counting(trained):
+  ln, info, rec = trained
+  snaps = rec["snapshots"]
+  assert len(snaps) * int(round(CHUNK_S / info["dt"])) * len(WHO) == info["total_physics_steps"]
+  # Learners done early kept stepping in the batch for later chunks without changing.
+  done_at = [next(i for i, s in enumerate(snaps) if s["done"][k]) for k in range(len(WHO))]
+  assert min(done_at) < len(snaps) - 1, done_at
+  for k, i in enumerate(done_at):
+    for s in snaps[i + 1:]:
+      for name in s:
+        np.testing.assert_array_equal(s[name][k], snaps[i][name][k], err_msg=f"learner {k}: {name}")
+  # And one more chunk after the run changes nothing for any of them.
+  more = frozen_view(rec["advance"](*rec["args"], jax.device_put(ln)))
+  for name, v in frozen_view(ln).items():
+    np.testing.assert_array_equal(more[name], v, err_msg=name)
+
+
+def test_stride_log(trained):
+  ln, _, _ = trained
+  actions = np.asarray(CFG.impl.actions, np.float32)
+  for k in range(len(WHO)):
+    log, n = ln.log[k], int(ln.log_n[k])
+    assert 0 < n <= CFG.stride_log
+    assert np.all(np.isfinite(log[:n])) and np.all(np.isnan(log[n:]))
+    trial, t, u, _ = log[:n].T
+    assert np.all(np.diff(trial) >= 0) and trial[0] == 1 and trial[-1] <= ln.trial[k]
+    assert np.all(t < CFG.stride_log_window) and np.all(np.isin(u, actions))
+    assert np.all(u[trial == 1] == actions[0])  # zero weights: action 0 throughout trial 1
+
+
+def test_summary_records(trained, tmp_path):
+  ln, info, _ = trained
+  records = experiment.summary(CFG, WHO, ln, info["dt"])
+  fields = {"learner", "seed", "condition", "implementation", *experiment.SWEPT_FIELDS, "trials_to_target",
+            "success", "done", "trials_run", "max_trials", "fell", "walked_s", "distance_m", "mean_speed_mps",
+            "mean_hip_height_m", "steps", "mean_step_length_m"}
+  assert len(records) == len(WHO)
+  for k, r in enumerate(records):
+    assert set(r) == fields, set(r) ^ fields
+    inst = WHO.conditions[WHO.cond[k]]
+    assert (r["learner"], r["seed"], r["condition"], r["implementation"]) == (k, WHO.seeds[k], WHO.cond[k], "s1")
+    assert all(r[f] == getattr(inst, f) for f in experiment.SWEPT_FIELDS)
+    ttt = int(ln.trials_to_target[k])
+    assert r["trials_to_target"] == (ttt or None) and r["success"] == (ttt > 0)
+    assert r["done"] is True and r["max_trials"] == CFG.max_trials
+    assert r["trials_run"] == int(ln.trial[k])
+    # The walking metrics are those of the last trial run: it fell unless it reached the target.
+    np.testing.assert_allclose(r["walked_s"], ln.curve[k, r["trials_run"] - 1], atol=1e-4)
+    assert r["fell"] == (not r["success"])
+    assert r["steps"] > 0 and r["distance_m"] > 0
+  # The long-form curves: one row per trial run.
+  experiment.write_curves(tmp_path / "c.csv", WHO, ln)
+  rows = list(csv.DictReader(open(tmp_path / "c.csv")))
+  assert len(rows) == sum(r["trials_run"] for r in records)
+  assert [int(r["trial"]) for r in rows if r["learner"] == "0"] == list(range(1, records[0]["trials_run"] + 1))
+
+
+# --- refused before compiling -----------------------------------------------------------------
+
+
+@pytest.fixture
+def no_compile(monkeypatch):
+  """Anything that gets as far as building models or programs fails the test."""
+  def boom(*a, **k):
+    raise AssertionError("got past validation")
+  monkeypatch.setattr(walk, "build_batch", boom)
+  monkeypatch.setattr(experiment, "run", boom)
+
+
+@pytest.mark.parametrize("change,needle", [
+    (dict(implementation="s9"), "implementation"),
+    (dict(max_trials=0), "max_trials"),
+    (dict(target_s=0.0), "target_s"),
+    (dict(alpha=-0.1), "alpha"),
+    (dict(alpha=0.0), "alpha"),
+    (dict(epsilon=2.0), "epsilon"),
+    (dict(epsilon=-0.1), "epsilon"),
+    (dict(stride_log=-1), "stride_log"),
+    (dict(cmac=learn.CmacLayout(n_tilings=0)), "n_tilings"),
+    (dict(cmac=learn.CmacLayout(action_tile=0)), "action_tile"),
+    (dict(cmac=learn.CmacLayout(width=(0.5, 0.0, 1.0))), "width"),
+])
+def test_config_refused(change, needle):
+  cfg = learn.Config(**change)
+  with pytest.raises(ValueError, match=needle):
+    cfg.validate()
+  with pytest.raises(ValueError, match=needle):
+    learn.make(cfg)
+  with pytest.raises(ValueError, match=needle):
+    learn.batch_fns(cfg, 10)
+
+
+@pytest.mark.parametrize("change,needle", [
+    (dict(actions=()), "non-empty"),
+    (dict(actions=(0.1, 0.0)), "increasing"),
+    (dict(actions=(0.0, 0.1, 0.1)), "increasing"),
+    (dict(gamma=1.0), "gamma"),
+    (dict(gamma=-0.1), "gamma"),
+])
+def test_implementation_refused(monkeypatch, no_compile, change, needle):
+  bad = dataclasses.replace(learn.IMPLEMENTATIONS["s1"], **change)
+  monkeypatch.setitem(learn.IMPLEMENTATIONS, "bad", bad)
+  cfg = learn.Config(implementation="bad")
+  with pytest.raises(ValueError, match=needle):
+    cfg.validate()
+  with pytest.raises(ValueError, match=needle):
+    REAL_RUN(cfg, WHO)  # validates before building anything (build_batch would fail the test)
+
+
+def test_implementations_valid():
+  for name in learn.IMPLEMENTATIONS:
+    learn.Config(implementation=name).validate()
+
+
+def test_num_seeds_refused():
+  with pytest.raises(ValueError, match="num_seeds"):
+    experiment.Learners.grid([walk.Instance()], num_seeds=0)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--preset", "nope"], "preset"),
+    (["--implementation", "s9"], "implementation"),
+    (["--robot", "atlas"], "robot"),
+    (["--swing-time", "0.1"], "swing_time"),
+    (["--tilings", "0"], "tilings"),
+    (["--action-tile", "0"], "action_tile"),
+    (["--num-seeds", "0"], "num[-_]seeds"),
+    (["--max-trials", "0"], "max[-_]trials"),
+    (["--tile-widths", "1,2"], "tile-widths"),
+    (["--tile-widths", "0.5,0,1"], "width"),
+    (["--tile-widths", "a,b,c"], "tile-widths"),
+    (["--alpha", "-1"], "alpha"),
+    (["--epsilon", "2"], "epsilon"),
+    (["--log-learner", "99"], "log-learner"),
+    (["--chunk-seconds", "0"], "chunk-seconds"),
+])
+def test_train_refuses_bad_command_line(tmp_path, capsys, no_compile, argv, needle):
+  out = tmp_path / "run"
+  with pytest.raises(SystemExit) as e:
+    train.main(["--out", str(out)] + argv)
+  assert re.search(needle, str(e.value)), e.value
+  assert str(e.value).startswith("train.py: error:")
+  assert not out.exists()  # refused before an output directory (or a compile)
+  assert capsys.readouterr().out == ""
