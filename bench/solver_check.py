@@ -53,7 +53,7 @@ def main():
 
   out.parent.mkdir(parents=True, exist_ok=True)
   out.write_text(json.dumps(dict(
-      check="fast solver vs C MuJoCo default settings, same controller", passes=ok,
+      check="fast solver vs C MuJoCo default settings, same controller", passes=bool(ok),
       tolerance=dict(speed_mps=0.05, hip_height_m=0.01), duration_s=args.duration,
       command=" ".join(["python"] + sys.argv), date=datetime.datetime.now(datetime.UTC).isoformat(),
       device=f"CPU ({platform.processor() or platform.machine()})",

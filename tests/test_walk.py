@@ -75,3 +75,23 @@ def test_existing_output_not_overwritten(tmp_path):
     eval_cli.main(["--out", str(out), "--duration", "0.1"])
   assert "overwrite" in str(e.value)
   assert json.loads((out / "metrics.json").read_text()) == [{"kept": True}]
+
+
+def test_divergence_fails_only_its_instance():
+  """An instance whose state goes non-finite fails and is put back at its start; the other
+  instances of the batch walk on exactly as they would alone."""
+  import jax
+  import jax.numpy as jnp
+  from mjxbiped import controller as ctl
+  from mjxbiped import policies, rollout
+  args, dt = walk.heuristic_inputs([walk.Instance()] * 2)
+  model, g, gains, task, bounds, pp = args
+  poisoned = gains._replace(k_z=gains.k_z.at[1].set(jnp.inf))  # NaN torques on the first step
+  fn = rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, 200)
+  sim, _ = fn(model, g, poisoned, task, bounds, pp)
+  clean, _ = fn(model, g, gains, task, bounds, pp)
+  m, c = jax.device_get(sim.metrics), jax.device_get(clean.metrics)
+  assert not m.alive[1] and m.walked[1] == 0
+  assert m.alive[0] and m.walked[0] == 200
+  np.testing.assert_allclose(np.asarray(sim.data.qpos[0]), np.asarray(clean.data.qpos[0]), rtol=0, atol=1e-6)
+  assert np.all(np.isfinite(np.asarray(sim.data.qvel)))  # the diverged one was restarted, not left NaN
