@@ -28,8 +28,6 @@ import time
 from importlib import metadata
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 from mujoco import mjx
 
 from mjxbiped import controller as ctl

@@ -249,18 +249,16 @@ def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
 
   st_tau = [stance(i) for i in (0, 1)]
   sw_tau = [swing(i) for i in (0, 1)]
-  st, sw = gs.stance, 1 - gs.stance
+  st = gs.stance
   w = jnp.clip(gs.t / gains.handover, 0.0, 1.0)  # share of the load on the new stance leg
 
   def leg_torque(i):
     (vmc, flat), swing_i = st_tau[i], sw_tau[i]
-    other_swing_hip = sw_tau[1 - i][0]
-    as_stance = vmc - gains.cancel_swing_hip * jnp.stack([other_swing_hip, 0.0, 0.0])
-    as_stance = as_stance.at[2].add(flat)
+    foot_pd = jnp.stack([0.0, 0.0, flat])
+    # Single support: the stance hip also cancels the swing hip's reaction on the body.
+    stance_i = vmc + foot_pd - gains.cancel_swing_hip * jnp.stack([sw_tau[1 - i][0], 0.0, 0.0])
+    # Hand-over: both legs under VMC, the load moving from the old stance leg to the new one.
     share = jnp.where(i == st, 1.0 - w, w)
-    handing = vmc * share
-    handing = handing.at[2].add(flat)
-    single = jnp.where(i == st, as_stance, swing_i)
-    return jnp.where(gs.handover, handing, single)
+    return jnp.where(gs.handover, share * vmc + foot_pd, jnp.where(i == st, stance_i, swing_i))
 
   return jnp.concatenate([leg_torque(0), leg_torque(1)])

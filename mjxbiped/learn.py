@@ -16,7 +16,6 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from mjxbiped import agent, cmac
 from mjxbiped import controller as ctl

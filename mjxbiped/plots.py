@@ -8,6 +8,7 @@ Both take numpy data as `walk.run_heuristic` records it, for one instance, and w
 from __future__ import annotations
 
 import pathlib
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -131,7 +132,8 @@ def learning_curves(curves: dict, path, target_s: float, limit: int, title="Lear
     reached = np.maximum.accumulate(np.nan_to_num(c, nan=0.0) >= target_s - 1e-6, axis=1)
     c = np.where(reached & np.isnan(c), target_s, c)
     trials = np.arange(1, c.shape[1] + 1)
-    with np.errstate(all="ignore"):
+    with warnings.catch_warnings():  # trials no learner ran are all-NaN columns: left blank
+      warnings.simplefilter("ignore", RuntimeWarning)
       q25, q50, q75 = (np.nanpercentile(c, q, axis=0) for q in (25, 50, 75))
     ok = ~np.isnan(q50)
     ax.plot(trials[ok], q50[ok], color=f"C{i}", lw=1.5, label=f"{label} (median, n={c.shape[0]})")

@@ -92,6 +92,6 @@ def test_divergence_fails_only_its_instance():
   clean, _ = fn(model, g, gains, task, bounds, pp)
   m, c = jax.device_get(sim.metrics), jax.device_get(clean.metrics)
   assert not m.alive[1] and m.walked[1] == 0
-  assert m.alive[0] and m.walked[0] == 200
+  assert m.alive[0] and m.walked[0] == c.walked[0] == 200
   np.testing.assert_allclose(np.asarray(sim.data.qpos[0]), np.asarray(clean.data.qpos[0]), rtol=0, atol=1e-6)
   assert np.all(np.isfinite(np.asarray(sim.data.qvel)))  # the diverged one was restarted, not left NaN
