@@ -146,7 +146,8 @@ def make(cfg: Config):
     key, k_act = jax.random.split(ln.key)
     choose = lambda x: agent.act(spec, ln.agent, x, hp.epsilon, k_act)
     policy = lambda _, obs: actions[choose(stride_state(obs))]
-    sim, ev, fell = rollout.sim_step(impl.action, policy, model, g, gains, task, bounds, None, ln.sim)
+    sim, ev, fell = rollout.sim_step(impl.action, policy, model, g, gains, task, bounds, None, ln.sim,
+                                     restart_diverged=False)  # every failed trial restarts below
     live = ~ln.done
 
     # A new stride: reward the pending action with r + γ max Q(x′), make the new one pending.
@@ -174,8 +175,9 @@ def make(cfg: Config):
       log, log_n = log.at[j].set(jnp.where(logged, row, log[j])), log_n + logged
     done = ln.done | reached | (ended & (ln.trial >= cfg.max_trials))
     last = jax.tree.map(lambda a, b: jnp.where(ended, a, b), sim.metrics, ln.last)
-    # A failed trial restarts from the standing start; a learner that is done walks on.
-    sim = rollout.restart(model, sim, live & fell)
+    # Every failure (a non-finite state included) restarts from the standing start; a learner
+    # that is done walks on, frozen.
+    sim = rollout.restart(model, sim, fell)
     return Learner(sim=sim, agent=ag, key=key, prev_x=prev_x, prev_a=prev_a,
                    trial=ln.trial + (ended & ~done), done=done,
                    trials_to_target=jnp.where(reached, ln.trial, ln.trials_to_target),

@@ -83,8 +83,13 @@ def restart(model: mjx.Model, sim: Sim, where) -> Sim:
   return jax.tree.map(lambda a, b: jnp.where(where, b, a), sim, start(model, sim.qpos0, sim.qvel0))
 
 
-def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, pparams, sim: Sim):
-  """Controller → mjx.step → failure check. Returns (sim, controller events, failed this step)."""
+def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, pparams, sim: Sim,
+             restart_diverged: bool = True):
+  """Controller → mjx.step → failure check. Returns (sim, controller events, failed this step).
+
+  `restart_diverged` (static): put a non-finite instance back at its start here; a caller that
+  restarts every failed instance itself passes False (non-finite counts as failed).
+  """
   d = sim.data
   dt = model.opt.timestep
   gait, tau, events = ctl.step(action, g, gains, task, sim.gait, d.qpos, d.qvel,
@@ -96,8 +101,9 @@ def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, ppara
   counted = m.alive & events.touchdown
   # A diverged instance is put back at its standing start, so NaN never reaches the metrics
   # or the solver's warm start; it stays failed.
-  diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
-  d = jax.tree.map(lambda a, b: jnp.where(diverged, b, a), d, start(model, sim.qpos0, sim.qvel0).data)
+  if restart_diverged:
+    diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
+    d = jax.tree.map(lambda a, b: jnp.where(diverged, b, a), d, start(model, sim.qpos0, sim.qvel0).data)
   m = Metrics(alive=alive, walked=m.walked + alive, x_start=m.x_start,
               x_last=jnp.where(alive, d.qpos[0], m.x_last),
               hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[1] * dt, 0.0),
