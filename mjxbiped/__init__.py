@@ -1,0 +1,1 @@
+"""mjxbiped: batched bipedal walking (Chew & Pratt) with Virtual Model Control and CMAC Q-learning on MuJoCo MJX."""
