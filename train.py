@@ -15,23 +15,35 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import pathlib
+import shutil
 import sys
-from importlib import metadata
 
 import jax
 import numpy as np
 
-from mjxbiped import cli, experiment, learn, plots, stats
+from mjxbiped import checkpoint, cli, experiment, learn, plots, stats
 
 LEARN_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
                "desired_speed", "ankle_control")
 
 
-def parse_args(argv=None):
-  ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+# Options a resumed run may change; every other one is the saved run's.
+RESUME_FREE = ("out", "resume", "overwrite", "max_wall_seconds", "checkpoint_every", "keep_checkpoints",
+               "log_learner")
+
+
+def parser(suppress: bool = False):
+  """The command line; with `suppress`, parsing returns only the options actually given."""
+  ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                               argument_default=argparse.SUPPRESS if suppress else None)
   ap.add_argument("--preset", default="default", help=f"one of {', '.join(experiment.PRESETS)}")
   ap.add_argument("--out", default=None, help="output directory (default runs/PRESET)")
   ap.add_argument("--overwrite", action="store_true", help="replace the results of an earlier run in --out")
+  ap.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+  ap.add_argument("--checkpoint-every", type=int, default=10, help="save a checkpoint every K chunks (0: at the end only)")
+  ap.add_argument("--keep-checkpoints", type=int, default=3, help="checkpoints kept in DIR/checkpoints")
   ap.add_argument("--implementation", default=None, help="s1 (learn foot placement), s2, s3 (learn swing time)")
   ap.add_argument("--num-seeds", type=int, default=None, help="learners per condition")
   ap.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed, first-seed + 1, ...")
@@ -49,7 +61,33 @@ def parse_args(argv=None):
   for name in LEARN_SWEPT:
     _, default, help_ = cli.SWEPT[name]
     ap.add_argument("--" + name.replace("_", "-"), dest=name, default=None, help=f"{help_} [swept; default {default}]")
-  return ap.parse_args(argv)
+  if suppress:
+    for a in ap._actions:
+      a.default = argparse.SUPPRESS
+  return ap
+
+
+def parse_args(argv=None):
+  return parser().parse_args(argv)
+
+
+def resumed_args(args, argv):
+  """The saved run's options, with those a resume may change taken from the command line."""
+  saved = pathlib.Path(args.out or f"runs/{args.preset}") / "config.json"
+  if not saved.is_file():
+    raise ValueError(f"--resume: no run to resume in {saved.parent} (no config.json)")
+  try:
+    opt = json.loads(saved.read_text())["options"]
+  except (json.JSONDecodeError, KeyError, TypeError):
+    raise ValueError(f"--resume: {saved} is unreadable or not a train.py config") from None
+  given = vars(parser(suppress=True).parse_args(argv))
+  for k, v in given.items():
+    if k not in RESUME_FREE and k in opt and str(v) != str(opt[k]):
+      raise ValueError(f"--resume continues the run as saved in {saved}: --{k.replace('_', '-')} there is "
+                       f"{opt[k]!r}, not {v!r} (drop the option, or start a new run)")
+  merged = {**vars(args), **{k: v for k, v in opt.items() if k not in RESUME_FREE}}
+  merged["out"] = str(saved.parent)
+  return argparse.Namespace(**merged)
 
 
 def resolve(args):
@@ -89,6 +127,10 @@ def resolve(args):
     raise ValueError(f"--log-learner must lie in [0, {len(who) - 1}], got {args.log_learner}")
   if not args.chunk_seconds > 0:
     raise ValueError(f"--chunk-seconds must be positive, got {args.chunk_seconds}")
+  if args.checkpoint_every < 0 or args.keep_checkpoints < 1:
+    raise ValueError("--checkpoint-every must be >= 0 and --keep-checkpoints >= 1")
+  if args.resume and args.overwrite:
+    raise ValueError("--resume and --overwrite exclude each other")
   opt["out"] = opt["out"] or f"runs/{args.preset}"
   return cfg, who, swept, opt
 
@@ -101,28 +143,44 @@ def condition_label(inst, swept):
 def main(argv=None):
   args = parse_args(argv)
   try:
+    if args.resume:
+      args = resumed_args(args, argv)
     cfg, who, swept, opt = resolve(args)
-    out = cli.prepare_out(opt["out"], ["summary.json", "config.json"], args.overwrite)
-  except ValueError as e:
+    if args.resume:
+      out = pathlib.Path(opt["out"])
+    else:
+      out = cli.prepare_out(opt["out"], ["summary.json", "config.json", "checkpoints"], args.overwrite,
+                            hint="--resume to continue it, --overwrite to replace it")
+      shutil.rmtree(out / "checkpoints", ignore_errors=True)  # only reached with --overwrite
+    ckpt = checkpoint.Checkpoints(out / "checkpoints", keep=args.keep_checkpoints)
+    if args.resume:
+      ckpt.latest()  # refuse early when there is nothing to resume
+  except (ValueError, checkpoint.CheckpointError) as e:
     sys.exit(f"train.py: error: {e}")
 
   dev = jax.devices()[0]
   print(f"preset {args.preset}: {len(who.conditions)} condition(s) × {opt['num_seeds']} seed(s) = {len(who)} "
         f"learners, {cfg.implementation}, ≤ {cfg.max_trials} trials each, on {dev.platform} ({dev.device_kind})",
         flush=True)
-  experiment.write_json(out / "config.json", dict(
-      preset=args.preset, options=opt, learn=dataclasses.asdict(cfg), implementation=dataclasses.asdict(cfg.impl),
-      conditions=[dataclasses.asdict(c) for c in who.conditions], seeds=sorted(set(who.seeds)),
-      seed_varies="CMAC tiling offsets, from fold_in(key(base_seed), seed)",
-      device=f"{dev.platform} ({dev.device_kind})",
-      versions={p: metadata.version(p) for p in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "optax")}))
+  if not args.resume:
+    experiment.write_json(out / "config.json", dict(
+        preset=args.preset, options=opt, learn=dataclasses.asdict(cfg), implementation=dataclasses.asdict(cfg.impl),
+        conditions=[dataclasses.asdict(c) for c in who.conditions], seeds=sorted(set(who.seeds)),
+        seed_varies="CMAC tiling offsets, from fold_in(key(base_seed), seed)",
+        device=f"{dev.platform} ({dev.device_kind})", versions=checkpoint.versions()))
 
   def progress(i):
     print(f"  sim {i['sim_s']:7.0f} s | wall {i['wall_s']:6.0f} s | trials {i['trials']:6d} | "
           f"done {i['done']}/{i['learners']} | reached 100 s {i['succeeded']} | {i['steps_per_s']:.3g} steps/s",
           flush=True)
 
-  ln, info = experiment.run(cfg, who, args.base_seed, args.chunk_seconds, progress, args.max_wall_seconds)
+  try:
+    ln, info = experiment.run(cfg, who, args.base_seed, args.chunk_seconds, progress, args.max_wall_seconds,
+                              ckpt, args.checkpoint_every, args.resume)
+  except checkpoint.CheckpointError as e:
+    sys.exit(f"train.py: error: {e}")
+  if args.resume:
+    print(f"resumed from checkpoint step {info['first_chunk']} of {out / 'checkpoints'}")
   if info["stopped_early"]:
     print(f"stopped at the wall-time limit: {info['learners'] - info['done']} learner(s) not done "
           "(their trials_to_target is null; stats.json records stopped_early)")

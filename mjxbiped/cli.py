@@ -46,12 +46,13 @@ def instances_from_args(args):
   return instances, swept
 
 
-def prepare_out(path, files, overwrite: bool) -> pathlib.Path:
+def prepare_out(path, files, overwrite: bool, hint: str = "--overwrite to replace it") -> pathlib.Path:
   """Creates output dir `path`; refuses to replace any of `files` there unless `overwrite`."""
   out = pathlib.Path(path)
   existing = [f for f in files if (out / f).exists()]
   if existing and not overwrite:
-    raise ValueError(f"{out} already holds {', '.join(existing)}; pass --overwrite to replace, or choose another --out")
+    raise ValueError(f"{out} already holds {', '.join(existing)} of an earlier run; pass {hint}, "
+                     "or choose another --out")
   out.mkdir(parents=True, exist_ok=True)
   return out
 

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import learn, rollout, walk
+from mjxbiped import checkpoint, learn, rollout, walk
 
 SWEPT_FIELDS = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
                 "desired_speed", "ankle_control")
@@ -47,35 +47,71 @@ class Learners:
     return [self.conditions[c] for c in self.cond]
 
 
-def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 10.0,
-        progress: Callable[[dict], None] | None = None, max_wall_s: float | None = None):
-  """Runs every learner to its target or trial limit (or until `max_wall_s` has passed, when
-  `info["stopped_early"]` says so). Returns the final `learn.Learner` batch (numpy) and run
-  statistics."""
-  cfg.validate()
+def fingerprint(cfg: learn.Config, who: Learners, base_seed: int, chunk_steps: int) -> dict:
+  """What makes a run: a checkpoint resumes only the run with the same fingerprint."""
+  return dict(learn=dataclasses.asdict(cfg), conditions=[dataclasses.asdict(c) for c in who.conditions],
+              cond=list(who.cond), seeds=list(who.seeds), base_seed=base_seed, chunk_steps=chunk_steps)
+
+
+def from_fingerprint(run: dict) -> tuple[learn.Config, Learners, int, int]:
+  """(config, learners, base seed, chunk steps) of a saved fingerprint."""
+  return (learn.Config.from_dict(run["learn"]),
+          Learners(tuple(walk.Instance(**c) for c in run["conditions"]), tuple(run["cond"]), tuple(run["seeds"])),
+          run["base_seed"], run["chunk_steps"])
+
+
+def setup(cfg: learn.Config, who: Learners, base_seed: int = 0):
+  """Batch inputs and fresh learners: (model, g, gains, task, bounds, learners, dt)."""
   model, g, gains, task, dt = walk.build_batch(who.instances())
   bounds = walk.bounds(len(who), cfg.impl.bounds)
   keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(base_seed), s))(jnp.asarray(who.seeds))
+  init, _ = learn.batch_fns(cfg, 1)
+  return model, g, gains, task, bounds, init(model, g, task, keys), dt
+
+
+def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 10.0,
+        progress: Callable[[dict], None] | None = None, max_wall_s: float | None = None,
+        checkpoints: checkpoint.Checkpoints | None = None, checkpoint_every: int = 0, resume: bool = False):
+  """Runs every learner to its target or trial limit (or until `max_wall_s` has passed, when
+  `info["stopped_early"]` says so). With `checkpoints`, saves the batch every
+  `checkpoint_every` chunks (0: only at the end) and at the end; `resume` continues from the
+  latest checkpoint of the same run. Returns the final `learn.Learner` batch (numpy) and run
+  statistics."""
+  cfg.validate()
+  model, g, gains, task, bounds, ln, dt = setup(cfg, who, base_seed)
   chunk = max(1, int(round(chunk_s / dt)))
-  init, advance = learn.batch_fns(cfg, chunk)
+  _, advance = learn.batch_fns(cfg, chunk)
+  run_id = fingerprint(cfg, who, base_seed, chunk)
+  chunks = 0
+  if resume:
+    ln, meta = checkpoints.restore(ln, run_id)
+    chunks = meta["step"]
+  first = chunks
   t0 = time.perf_counter()
-  ln = init(model, g, task, keys)
-  steps = 0
-  while True:
+  saved = chunks if resume else -1
+  info = {}
+  while not np.asarray(ln.done).all():
+    if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
+      break
     t = time.perf_counter()
     ln = advance(model, g, gains, task, bounds, ln)
     done = np.asarray(ln.done)
-    steps += chunk
-    info = dict(sim_s=steps * dt, wall_s=time.perf_counter() - t0, learners=len(who),
+    chunks += 1
+    info = dict(sim_s=chunks * chunk * dt, wall_s=time.perf_counter() - t0, learners=len(who),
                 done=int(done.sum()), succeeded=int((np.asarray(ln.trials_to_target) > 0).sum()),
                 trials=int(np.asarray(ln.trial).sum() - (~done).sum()),
                 steps_per_s=len(who) * chunk / (time.perf_counter() - t))
+    if checkpoints is not None and checkpoint_every and chunks % checkpoint_every == 0:
+      checkpoints.save(chunks, ln, run_id)
+      saved = chunks
     if progress:
       progress(info)
-    stopped = max_wall_s is not None and info["wall_s"] > max_wall_s
-    if done.all() or stopped:
-      break
-  info.update(total_physics_steps=steps * len(who), dt=dt, stopped_early=bool(not done.all()))
+  if checkpoints is not None and saved != chunks:
+    checkpoints.save(chunks, ln, run_id)
+  done = np.asarray(ln.done)
+  info.update(chunks=chunks, sim_s=chunks * chunk * dt, wall_s=time.perf_counter() - t0, learners=len(who),
+              done=int(done.sum()), total_physics_steps=(chunks - first) * chunk * len(who), dt=dt,
+              stopped_early=bool(not done.all()), first_chunk=first)
   return jax.device_get(ln), info
 
 

@@ -72,6 +72,12 @@ class Config:
   stride_log: int = 1024  # strides logged per learner (trial, time, action, ẋ⁺) for Fig. 6 ...
   stride_log_window: float = 20.0  # ... from the first seconds of each trial only
 
+  @staticmethod
+  def from_dict(d: dict) -> "Config":
+    """The inverse of `dataclasses.asdict` (e.g. of a saved config)."""
+    layout = CmacLayout(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["cmac"].items()})
+    return Config(**{**d, "cmac": layout})
+
   @property
   def impl(self) -> Implementation:
     return IMPLEMENTATIONS[self.implementation]

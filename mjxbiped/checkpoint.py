@@ -1,0 +1,122 @@
+"""Checkpoints of a learner batch with orbax: step-numbered folders, atomic, the last few kept.
+
+A checkpoint holds every leaf of the batch pytree (PRNG keys as their raw data) plus JSON
+metadata: the format number, the leaf paths, the versions and a fingerprint of the run (its
+config, learners and chunk length). Restoring needs a batch of the same structure (`like`,
+e.g. a freshly initialised one, whose shardings are reused) and refuses a checkpoint whose
+format, fingerprint or leaves differ, naming what differs. Orbax writes each step into a
+temporary folder and renames it when complete, so a kill during a save leaves the previous
+step as the latest.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+from importlib import metadata
+
+import jax
+import jax.numpy as jnp
+import orbax.checkpoint as ocp
+
+FORMAT = 1
+VERSIONED = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "optax", "orbax-checkpoint")
+
+
+class CheckpointError(Exception):
+  """A missing, unreadable or mismatched checkpoint (a user-facing message)."""
+
+
+def versions() -> dict[str, str]:
+  return {p: metadata.version(p) for p in VERSIONED}
+
+
+def _is_key(x) -> bool:
+  return jnp.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
+def _flat(tree):
+  """{index: array} with keys as raw data (empty leaves left out: orbax cannot store them,
+  and `like` supplies them), and every leaf's path."""
+  leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
+  arrays = {f"{i:04d}": jax.random.key_data(x) if _is_key(x) else x for i, (_, x) in enumerate(leaves) if x.size}
+  return arrays, [jax.tree_util.keystr(p) for p, _ in leaves]
+
+
+def _normal(obj):
+  return json.loads(json.dumps(obj, default=str))
+
+
+class Checkpoints:
+  """The step folders under `directory` (a run's DIR/checkpoints)."""
+
+  def __init__(self, directory, keep: int = 3, read_only: bool = False):
+    self.directory = pathlib.Path(directory).absolute()
+    if read_only and not self.directory.is_dir():
+      raise CheckpointError(f"no checkpoint folder {self.directory}")
+    opts = ocp.CheckpointManagerOptions(max_to_keep=keep, create=not read_only, read_only=read_only,
+                                        enable_async_checkpointing=False)
+    self._mgr = ocp.CheckpointManager(self.directory, options=opts)
+
+  def steps(self) -> list[int]:
+    return list(self._mgr.all_steps(read=True))
+
+  def latest(self) -> int:
+    steps = self.steps()
+    if not steps:
+      raise CheckpointError(f"no checkpoint in {self.directory}")
+    return max(steps)
+
+  def save(self, step: int, tree, run: dict):
+    arrays, paths = _flat(tree)
+    meta = dict(format=FORMAT, step=step, paths=paths, run=_normal(run), versions=versions())
+    self._mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(arrays), meta=ocp.args.JsonSave(meta)),
+                   force=True)
+    self._mgr.wait_until_finished()
+
+  def meta(self, step: int | None = None) -> dict:
+    step = self.latest() if step is None else step
+    if step not in self.steps():
+      raise CheckpointError(f"no checkpoint step {step} in {self.directory}; steps there: {self.steps()}")
+    try:
+      meta = self._mgr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore())).meta
+    except Exception as e:  # noqa: BLE001 - orbax raises many kinds for a damaged folder
+      raise CheckpointError(f"{self.directory / str(step)}: metadata unreadable (corrupt or truncated): "
+                            f"{type(e).__name__}") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+      found = meta.get("format") if isinstance(meta, dict) else None
+      raise CheckpointError(f"{self.directory / str(step)}: checkpoint format {found!r}, this version reads {FORMAT}")
+    return meta
+
+  def restore(self, like, run: dict | None = None, step: int | None = None, strict_versions: bool = True):
+    """(tree shaped like `like`, metadata) of `step` (default: the latest). Refuses a
+    checkpoint of another run (`run` differs from the saved fingerprint) or other versions."""
+    step = self.latest() if step is None else step
+    meta = self.meta(step)
+    where = self.directory / str(step)
+    if run is not None:
+      saved, given = meta["run"], _normal(run)
+      for k in sorted(set(saved) | set(given)):
+        if saved.get(k) != given.get(k):
+          raise CheckpointError(f"{where} belongs to another run: '{k}' differs from this run's config")
+    if strict_versions and meta["versions"] != versions():
+      diff = [f"{p} {meta['versions'].get(p)} (now {v})" for p, v in versions().items() if meta["versions"].get(p) != v]
+      raise CheckpointError(f"{where} was written with other versions: {', '.join(diff)}")
+    arrays, paths = _flat(like)
+    if meta["paths"] != paths:
+      raise CheckpointError(f"{where} holds another structure of state ({len(meta['paths'])} leaves, expected "
+                            f"{len(paths)}): written by an incompatible version")
+    abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), arrays)
+    try:
+      got = self._mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract))).state
+    except Exception as e:  # noqa: BLE001
+      raise CheckpointError(f"{where}: state unreadable (corrupt, truncated or of other shapes): "
+                            f"{type(e).__name__}") from None
+    leaves, treedef = jax.tree.flatten(like)
+    def leaf(i, x):
+      if not x.size:
+        return x
+      v = got[f"{i:04d}"]
+      return jax.random.wrap_key_data(v, impl=jax.random.key_impl(x)) if _is_key(x) else v
+    out = [leaf(i, x) for i, x in enumerate(leaves)]
+    return jax.tree.unflatten(treedef, out), meta
