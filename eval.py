@@ -1,21 +1,30 @@
-"""Replays a swing policy on a batch of robot variants and writes metrics and plots.
+"""Replays swing policies on batches of robot variants and writes metrics and plots.
 
   python eval.py --policy heuristic --robot spring_flamingo --duration 100 --out runs/sf
   python eval.py --policy heuristic --robot m2 --mass-scale 0.8:1.2:8 --length-scale 0.9:1.1:8 --out runs/m2_grid
+  python eval.py --checkpoint runs/s1/checkpoints --learners 0,1 --duration 100 --out runs/s1_eval
+  python eval.py --checkpoint runs/s1/checkpoints --grid mass_scale=0.7:1.3:7 length_scale=0.85:1.15:7 \
+      --duration 30 --out runs/s1_robust
 
 Swept options take a value `v`, a list `a,b,c` or a range `LO:HI:N`; several form their
-Cartesian product, and every instance runs in one jitted call. Writes DIR/metrics.json (one
-record per instance), a stick diagram and time series of one instance (--plot-instance).
+Cartesian product, and every instance runs in one jitted call. With --checkpoint, the saved
+learners' greedy policies walk their own task on each variant (--robot, --mass-scale,
+--length-scale or --grid; default: their own robot). Writes DIR/metrics.json and
+metrics.csv (one record per instance), a stick diagram and time series of one instance,
+robustness tables and heatmaps for a mass × length grid, and with --video an MP4.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 import time
 
-from mjxbiped import cli, plots, reference, walk
+import numpy as np
+
+from mjxbiped import checkpoint, cli, plots, reference, replay, robots, walk
 
 STICK_WINDOW = 2.0  # s: the stick diagram shows the last seconds of the walk (the steady gait)
 SERIES_WINDOW = 10.0  # s: a close-up of the start, besides the whole walk
@@ -24,20 +33,151 @@ SERIES_WINDOW = 10.0  # s: a close-up of the start, besides the whole walk
 def parse_args(argv=None):
   ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   ap.add_argument("--policy", choices=["heuristic"], default="heuristic",
-                  help="heuristic: the LIP foot-placement baseline (S1 action)")
+                  help="heuristic: the LIP foot-placement baseline (S1 action); ignored with --checkpoint")
+  ap.add_argument("--checkpoint", default=None, help="a training run's DIR/checkpoints: replay its learners")
+  ap.add_argument("--step", type=int, default=None, help="checkpoint step (default: the latest)")
+  ap.add_argument("--learners", default="all", help="all, or learner indices i,j,... of the checkpoint")
+  ap.add_argument("--grid", nargs="+", default=None, metavar="NAME=VALUES",
+                  help="robustness grid, e.g. mass_scale=0.7:1.3:7 length_scale=0.85:1.15:7")
+  ap.add_argument("--video", default=None, metavar="FILE.mp4", help="render the plotted instance's walk")
   ap.add_argument("--duration", type=float, default=100.0, help="seconds to walk")
   ap.add_argument("--engine", choices=["mjx", "c"], default="mjx",
                   help="mjx: one batched call; c: C MuJoCo, one instance after another (reference)")
   ap.add_argument("--out", required=True, help="output directory")
   ap.add_argument("--overwrite", action="store_true", help="replace an existing DIR/metrics.json")
   ap.add_argument("--plot-instance", type=int, default=0, help="instance whose gait is plotted")
-  cli.add_swept_args(ap, ("robot", "mass_scale", "length_scale", "swing_time", "initial_speed", "ankle_control"))
+  for name in EVAL_SWEPT:
+    _, default, help_ = cli.SWEPT[name]
+    ap.add_argument("--" + name.replace("_", "-"), dest=name, default=None, help=f"{help_} [swept; default {default}]")
   return ap.parse_args(argv)
+
+
+EVAL_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "initial_speed", "ankle_control")
+VARIANT = ("robot", "mass_scale", "length_scale")  # what --checkpoint may vary; the task is the run's
+
+
+def plot_walk(one, inst, out, param_label, what):
+  """Stick diagram of the last seconds, time series of the start and of the whole walk."""
+  g = cli.geometry_of(inst)
+  end = float(one.time[-1])
+  t0, t1 = max(0.0, end - STICK_WINDOW), end
+  stick = cli.window(one, t0, t1)
+  plots.stick_diagram(g, stick.qpos, stick.time, out / "stick_diagram.png", alive=stick.alive,
+                      title=f"{inst.robot}, {what}, {t0:.0f}–{t1:.0f} s")
+  for name, (a, b) in (("time_series_start", (0.0, SERIES_WINDOW)), ("time_series", (0.0, end))):
+    plots.time_series(cli.window(one, a, b), out / f"{name}.png", desired_speed=inst.desired_speed,
+                      desired_hip_height=float(g.hip_height), param_label=param_label,
+                      title=f"{inst.robot}, {what}, {a:.0f}–{min(b, end):.0f} s")
+
+
+def write_video(one, inst, path):
+  from mjxbiped import video  # GL is touched only when a video is asked for
+  try:
+    model = robots.build_model(robots.get_robot(inst.robot, inst.mass_scale, inst.length_scale))
+    dt = float(one.time[1] - one.time[0])
+    video.render_video(model, np.asarray(one.qpos), path, fps=1.0 / dt)
+    print(f"video in {path}")
+  except video.VideoUnavailable as e:
+    print(f"eval.py: no video: {e}")
+
+
+def write_csv(path, records):
+  keys = list(records[0])
+  with open(path, "w", newline="") as f:
+    w = csv.DictWriter(f, keys)
+    w.writeheader()
+    w.writerows(records)
+
+
+def check_video_path(args):
+  if args.video is not None:
+    import pathlib
+    if pathlib.Path(args.video).exists() and not args.overwrite:
+      raise ValueError(f"--video: {args.video} exists; pass --overwrite or choose another file")
+
+
+def main_checkpoint(args):
+  try:
+    given = [n for n in EVAL_SWEPT if n not in VARIANT and getattr(args, n) is not None]
+    if given:
+      raise ValueError(f"--{given[0].replace('_', '-')}: with --checkpoint the task is the run's; "
+                       "only --robot, --mass-scale, --length-scale and --grid vary the robot")
+    if not args.duration > 0:
+      raise ValueError(f"--duration must be positive, got {args.duration}")
+    grid = replay.parse_grid(args.grid) if args.grid else {}
+    swept = {n: cli.swept_values(args, [n])[n] for n in VARIANT if getattr(args, n) is not None}
+    both = [n for n in grid if n in swept]
+    if both:
+      raise ValueError(f"--grid {both[0]} and --{both[0].replace('_', '-')} both given; use one")
+    swept.update(grid)
+    variants = replay.sweep.product(swept) if swept else [{}]
+    for v in variants:
+      robots.get_robot(v.get("robot", "spring_flamingo"), v.get("mass_scale", 1.0), v.get("length_scale", 1.0))
+    check_video_path(args)
+    saved = replay.load(args.checkpoint, args.step)
+    learners = replay.parse_learners(args.learners, len(saved.who))
+    insts = replay.instances(saved, learners, variants)
+    if not 0 <= args.plot_instance < len(insts):
+      raise ValueError(f"--plot-instance must lie in [0, {len(insts) - 1}], got {args.plot_instance}")
+    out = cli.prepare_out(args.out, ["metrics.json"], args.overwrite)
+  except (ValueError, checkpoint.CheckpointError) as e:
+    sys.exit(f"eval.py: error: {e}")
+
+  print(f"checkpoint step {saved.step} ({saved.cfg.implementation}, {len(saved.who)} learners): "
+        f"{len(learners)} learner(s) × {len(variants)} variant(s), {args.duration:g} s each", flush=True)
+  t0 = time.perf_counter()
+  records, _ = replay.evaluate(saved, learners, insts, args.duration)
+  wall = time.perf_counter() - t0
+  (out / "metrics.json").write_text(json.dumps(records, indent=1, default=cli.json_default))
+  write_csv(out / "metrics.csv", records)
+  n_ok = sum(not r["fell"] for r in records)
+  print(f"walked the full {args.duration:g} s: {n_ok}/{len(records)} in {wall:.1f} s wall")
+  for r in records[:16]:
+    print(f"  learner {r['learner']:4d}" + cli.format_metrics(r)[1:])
+  if len(records) > 16:
+    print(f"... {len(records) - 16} more in {out / 'metrics.json'}")
+
+  if len(grid) == 2 or ("mass_scale" in swept and "length_scale" in swept):
+    g2 = {n: swept[n] for n in ("mass_scale", "length_scale")}
+    rows = []
+    for robot in sorted({r["robot"] for r in records}):
+      table = replay.grid_table([r for r in records if r["robot"] == robot], g2)
+      rows += [dict(robot=robot, **t) for t in table]
+      ms, ls = g2["mass_scale"], g2["length_scale"]
+      shape = (len(ms), len(ls))
+      frac = np.asarray([t["walking_fraction"] for t in table]).reshape(shape).T
+      speed = np.asarray([t["mean_speed_mps"] for t in table]).reshape(shape).T
+      n = table[0]["learners"]
+      plots.heatmap(frac, ms, ls, out / f"robustness_walking_{robot}.png", "mass scale", "length scale",
+                    f"fraction walking {args.duration:g} s", f"{robot}: {n} learner(s), {saved.cfg.implementation}",
+                    vmin=0, vmax=1)
+      plots.heatmap(speed, ms, ls, out / f"robustness_speed_{robot}.png", "mass scale", "length scale",
+                    "mean speed of those walking (m/s)", f"{robot}: {n} learner(s), {saved.cfg.implementation}")
+    write_csv(out / "robustness.csv", rows)
+    print(f"robustness table and heatmaps in {out}")
+
+  k = args.plot_instance
+  _, series = replay.evaluate(saved, [learners[k // len(variants)]], [insts[k]], args.duration,
+                                    record_every=10)
+  one = cli.take(series, 0)
+  label = "u: x_ha^f (m)" if saved.cfg.impl.action == "foot_x" else "u: T_s (s)"
+  plot_walk(one, insts[k], out, label, f"learner {records[k]['learner']} (seed {records[k]['seed']}), greedy")
+  print(f"plots of instance {k} (learner {records[k]['learner']}) in {out}")
+  if args.video:
+    write_video(one, insts[k], args.video)
 
 
 def main(argv=None):
   args = parse_args(argv)
+  if args.checkpoint is not None:
+    return main_checkpoint(args)
+  for name in EVAL_SWEPT:
+    if getattr(args, name) is None:
+      setattr(args, name, cli.SWEPT[name][1])
   try:
+    if args.grid:
+      raise ValueError("--grid needs --checkpoint (the heuristic sweeps --mass-scale and --length-scale)")
+    check_video_path(args)
     instances, swept = cli.instances_from_args(args)
     if not 0 <= args.plot_instance < len(instances):
       raise ValueError(f"--plot-instance must lie in [0, {len(instances) - 1}], got {args.plot_instance}")
@@ -65,19 +205,11 @@ def main(argv=None):
     print(f"... {len(records) - 16} more in {out / 'metrics.json'}")
   if series is not None:
     k = args.plot_instance
-    inst = instances[k]
     one = cli.take(series, k)
-    g = cli.geometry_of(inst)
-    end = float(one.time[-1])
-    t0, t1 = max(0.0, end - STICK_WINDOW), end
-    stick = cli.window(one, t0, t1)
-    plots.stick_diagram(g, stick.qpos, stick.time, out / "stick_diagram.png", alive=stick.alive,
-                        title=f"{inst.robot}, instance {k}, {t0:.0f}–{t1:.0f} s")
-    for name, (a, b) in (("time_series_start", (0.0, SERIES_WINDOW)), ("time_series", (0.0, end))):
-      plots.time_series(cli.window(one, a, b), out / f"{name}.png", desired_speed=inst.desired_speed,
-                        desired_hip_height=float(g.hip_height), param_label="u: x_ha^f (m)",
-                        title=f"{inst.robot}, instance {k}: heuristic policy, {a:.0f}–{min(b, end):.0f} s")
+    plot_walk(one, instances[k], out, "u: x_ha^f (m)", f"instance {k}: heuristic policy")
     print(f"plots of instance {k} in {out}")
+    if args.video:
+      write_video(one, instances[k], args.video)
 
 if __name__ == "__main__":
   main()

@@ -129,8 +129,6 @@ def resolve(args):
     raise ValueError(f"--chunk-seconds must be positive, got {args.chunk_seconds}")
   if args.checkpoint_every < 0 or args.keep_checkpoints < 1:
     raise ValueError("--checkpoint-every must be >= 0 and --keep-checkpoints >= 1")
-  if args.resume and args.overwrite:
-    raise ValueError("--resume and --overwrite exclude each other")
   opt["out"] = opt["out"] or f"runs/{args.preset}"
   return cfg, who, swept, opt
 
@@ -143,6 +141,8 @@ def condition_label(inst, swept):
 def main(argv=None):
   args = parse_args(argv)
   try:
+    if args.resume and args.overwrite:
+      raise ValueError("--resume and --overwrite exclude each other")
     if args.resume:
       args = resumed_args(args, argv)
     cfg, who, swept, opt = resolve(args)

@@ -18,6 +18,9 @@ from importlib import metadata
 import jax
 import jax.numpy as jnp
 import orbax.checkpoint as ocp
+from absl import logging
+
+logging.set_verbosity(logging.ERROR)  # orbax's info/warnings about read-only folders are noise here
 
 FORMAT = 1
 VERSIONED = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "optax", "orbax-checkpoint")
@@ -59,7 +62,8 @@ class Checkpoints:
     self._mgr = ocp.CheckpointManager(self.directory, options=opts)
 
   def steps(self) -> list[int]:
-    return list(self._mgr.all_steps(read=True))
+    self._mgr.reload()
+    return list(self._mgr.all_steps())
 
   def latest(self) -> int:
     steps = self.steps()

@@ -12,6 +12,7 @@ counters and curves are frozen; the host stops once every learner is done.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -192,6 +193,7 @@ def make(cfg: Config):
   return init, step
 
 
+@functools.lru_cache(maxsize=8)  # one compile per (config, chunk) in a process
 def batch_fns(cfg: Config, chunk_steps: int, donate: bool = True):
   """Jitted (init, advance) over a batch: init(model, g, task, keys) → learners;
   advance(model, g, gains, task, bounds, learners) runs `chunk_steps` physics steps

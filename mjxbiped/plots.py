@@ -164,3 +164,22 @@ def stride_sequences(log, trials, path, action_label="x_ha^f (m)", title="Action
   for ax in axes:
     ax.grid(alpha=0.3)
   return _save(fig, path, title)
+
+
+def heatmap(values, xs, ys, path, xlabel: str, ylabel: str, cbar_label: str, title: str, fmt="{:.2f}",
+            vmin=None, vmax=None):
+  """A grid of values (rows: ys, columns: xs) with every cell annotated; NaN cells blank."""
+  values = np.asarray(values, np.float64)
+  fig = _figure(1.2 + 0.75 * len(xs), 1.0 + 0.55 * len(ys))
+  ax = fig.add_subplot()
+  im = ax.imshow(values, origin="lower", cmap="viridis", vmin=vmin, vmax=vmax, aspect="auto")
+  ax.set_xticks(range(len(xs)), [f"{x:.3g}" for x in xs])
+  ax.set_yticks(range(len(ys)), [f"{y:.3g}" for y in ys])
+  ax.set(xlabel=xlabel, ylabel=ylabel)
+  lo, hi = np.nanmin(values) if np.isfinite(values).any() else 0, np.nanmax(values) if np.isfinite(values).any() else 1
+  for (i, j), v in np.ndenumerate(values):
+    if np.isfinite(v):
+      light = (v - lo) < 0.5 * (hi - lo) if hi > lo else True
+      ax.text(j, i, fmt.format(v), ha="center", va="center", fontsize="small", color="w" if light else "k")
+  fig.colorbar(im, ax=ax, label=cbar_label)
+  return _save(fig, path, title)

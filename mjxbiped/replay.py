@@ -1,0 +1,127 @@
+"""Saved learners replayed: their greedy policies walk, on their own or other robot variants.
+
+A checkpoint's fingerprint rebuilds the run's config and learners; the CMAC of each chosen
+learner then drives `rollout.simulate` greedily (ε = 0, ties to the first action) for every
+variant, all in one batch: evaluation instance = (learner, variant).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxbiped import agent, checkpoint, experiment, learn, rollout, sweep, walk
+
+GRID_NAMES = ("mass_scale", "length_scale")
+GRID_RANGE = (0.5, 2.0)  # scale factors a robustness grid may take (models stay physical)
+
+
+@dataclasses.dataclass(frozen=True)
+class Saved:
+  cfg: learn.Config
+  who: experiment.Learners
+  agents: agent.AgentState  # batched over the run's learners (numpy)
+  step: int
+  meta: dict
+
+
+def load(directory, step: int | None = None) -> Saved:
+  """The learners of checkpoint `step` (default: the latest) under `directory`."""
+  ckpt = checkpoint.Checkpoints(directory, read_only=True)
+  meta = ckpt.meta(step)
+  try:
+    cfg, who, base_seed, _ = experiment.from_fingerprint(meta["run"])
+    cfg.validate()
+  except (KeyError, TypeError, ValueError) as e:
+    raise checkpoint.CheckpointError(f"{ckpt.directory}: its run description is unreadable ({e})") from None
+  like = experiment.setup(cfg, who, base_seed)[5]
+  ln, meta = ckpt.restore(like, step=meta["step"], strict_versions=False)
+  return Saved(cfg, who, jax.device_get(ln.agent), meta["step"], meta)
+
+
+def parse_learners(text: str, n: int) -> list[int]:
+  """`all` or `i,j,...` (indices into the run's learners)."""
+  if str(text).strip() == "all":
+    return list(range(n))
+  try:
+    ks = [int(v) for v in str(text).split(",")]
+  except ValueError:
+    raise ValueError(f"--learners: expected 'all' or indices i,j,..., got {text!r}") from None
+  bad = [k for k in ks if not 0 <= k < n]
+  if bad:
+    raise ValueError(f"--learners: {bad} outside the checkpoint's learners 0..{n - 1}")
+  return ks
+
+
+def parse_grid(items: Sequence[str]) -> dict[str, list[float]]:
+  """`name=VALUES` items (VALUES in the swept syntax), name in GRID_NAMES, each at most once."""
+  grid = {}
+  for item in items:
+    name, sep, text = str(item).partition("=")
+    name = name.strip().replace("-", "_")
+    if not sep:
+      raise ValueError(f"--grid: expected NAME=VALUES (e.g. mass_scale=0.7:1.3:7), got {item!r}")
+    if name not in GRID_NAMES:
+      raise ValueError(f"--grid: unknown quantity {name!r}; known: {', '.join(GRID_NAMES)}")
+    if name in grid:
+      raise ValueError(f"--grid: {name} given twice")
+    values = sweep.parse_values(f"grid {name}", text)
+    lo, hi = GRID_RANGE
+    out = [v for v in values if not lo <= v <= hi]
+    if out:
+      raise ValueError(f"--grid: {name} values {out} outside [{lo}, {hi}]")
+    grid[name] = values
+  return grid
+
+
+def instances(saved: Saved, learners: Sequence[int], variants: Sequence[dict]) -> list[walk.Instance]:
+  """One instance per (learner, variant), learner-major: the learner's task on the variant."""
+  out = []
+  for k in learners:
+    base = saved.who.conditions[saved.who.cond[k]]
+    out += [dataclasses.replace(base, **v).validate() for v in variants]
+  return out
+
+
+def greedy(cfg: learn.Config):
+  """policy(agent state, stride obs) → action value, greedy (ε = 0, ties to the first)."""
+  spec, actions = cfg.spec(), jnp.asarray(cfg.impl.actions, jnp.float32)
+  key = jax.random.key(0)  # unused at ε = 0
+  return lambda state, obs: actions[agent.act(spec, state, learn.stride_state(obs), 0.0, key)]
+
+
+def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instance], duration: float,
+             record_every: int = 0):
+  """Walks every instance (learner-major, len(insts) a multiple of len(learners)) for
+  `duration` s; returns (per-instance metric dicts, Record series or None)."""
+  per = len(insts) // len(learners)
+  rows = np.repeat(np.asarray(learners), per)
+  model, g, gains, task, dt = walk.build_batch(insts)
+  states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
+  n_steps = int(round(duration / dt))
+  fn = rollout.simulate(saved.cfg.impl.action, greedy(saved.cfg), n_steps, min(record_every, n_steps))
+  sim, rec = fn(model, g, gains, task, walk.bounds(len(insts), saved.cfg.impl.bounds), states)
+  metrics = rollout.summarize(jax.device_get(sim.metrics), dt)
+  records = []
+  for i, (k, inst) in enumerate(zip(rows, insts)):
+    r = dict(learner=int(k), seed=saved.who.seeds[k], **dataclasses.asdict(inst))
+    r.update({key: (bool(v[i]) if v.dtype == bool else int(v[i]) if key == "steps" else float(v[i]))
+              for key, v in metrics.items()})
+    r["duration_s"] = n_steps * dt
+    records.append(r)
+  return records, (jax.device_get(rec) if record_every else None)
+
+
+def grid_table(records: Sequence[dict], grid: dict[str, list[float]]) -> list[dict]:
+  """Per grid cell: learners evaluated, fraction walking the whole duration, their mean speed."""
+  rows = []
+  for cell in sweep.product(grid):
+    rs = [r for r in records if all(abs(r[n] - v) < 1e-9 for n, v in cell.items())]
+    ok = [r for r in rs if not r["fell"]]
+    rows.append(dict(**cell, learners=len(rs), walking_fraction=len(ok) / max(len(rs), 1),
+                     mean_speed_mps=float(np.mean([r["mean_speed_mps"] for r in ok])) if ok else float("nan")))
+  return rows

@@ -1,0 +1,143 @@
+"""MP4 videos of recorded walks: mujoco.Renderer offscreen, a side camera tracking the hip, ffmpeg.
+
+GL backend: MUJOCO_GL if set, else EGL then OSMesa, each probed in a fresh process (PyOpenGL fixes
+its platform once per process, so a failed one cannot be swapped for another in-process). Frames are
+piped as raw RGB into an `ffmpeg` binary (on PATH, else imageio-ffmpeg's, a dependency). Without GL
+or an encoder, `render_video` raises `VideoUnavailable` saying what is missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import importlib
+import itertools
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+
+import mujoco
+import numpy as np
+from mujoco.rendering.classic import gl_context
+
+BACKENDS = ("egl", "osmesa")
+
+
+class VideoUnavailable(Exception):
+  """No working GL backend or MP4 encoder here; the message says which and how to fix it."""
+
+
+@functools.cache
+def _probe(name: str) -> str | None:
+  """None if backend `name` renders in a fresh process, else its last error line."""
+  code = "import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 16, 16)\n" \
+         "r.render(); r.close()"
+  try:
+    r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, MUJOCO_GL=name),
+                       capture_output=True, text=True, timeout=120, check=False)
+  except subprocess.TimeoutExpired:
+    return "timed out"
+  return None if r.returncode == 0 else (r.stderr.strip().splitlines() or [f"exit {r.returncode}"])[-1]
+
+
+def _tried() -> tuple[str, ...]:
+  return (os.environ["MUJOCO_GL"].strip().lower(),) if os.environ.get("MUJOCO_GL") else BACKENDS
+
+
+def gl_available() -> str | None:
+  """The first of MUJOCO_GL (if set) or egl, osmesa that works here; None if none does."""
+  return next((n for n in _tried() if _probe(n) is None), None)
+
+
+def _ffmpeg() -> str | None:
+  try:
+    import imageio_ffmpeg  # optional
+    return shutil.which("ffmpeg") or imageio_ffmpeg.get_ffmpeg_exe()
+  except (ImportError, RuntimeError):  # not installed, or its binary missing
+    return shutil.which("ffmpeg")
+
+
+def encoder_available() -> bool:
+  return _ffmpeg() is not None
+
+
+def _renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+  name = gl_available()
+  if name is None:
+    errors = "; ".join(f"{n}: {_probe(n)}" for n in _tried())
+    raise VideoUnavailable(f"no OpenGL backend for offscreen rendering (tried {errors}); install "
+                           "libegl1 (EGL) or libosmesa6 (OSMesa), or set MUJOCO_GL to one that works")
+  try:  # Renderer reads gl_context.GLContext: as MUJOCO_GL=name set before `import mujoco` would
+    gl_context.GLContext = importlib.import_module(f"mujoco.{name}").GLContext
+    os.environ.setdefault("MUJOCO_GL", name)
+    return mujoco.Renderer(model, height, width)
+  except ValueError:  # size beyond the model's offscreen buffer: the caller's error
+    raise
+  except Exception as e:  # noqa: BLE001 (PyOpenGL and ctypes raise many kinds)
+    raise VideoUnavailable(f"GL backend {name} works in a fresh process but not in this one ({e}); "
+                           f"set MUJOCO_GL={name} before Python starts") from None
+
+
+def frames(model: mujoco.MjModel, qpos: np.ndarray, width=640, height=480, distance=3.0):
+  """Yields a (height, width, 3) uint8 image per row of the (T, nq) `qpos`: a side view (from -y,
+  x to the right) whose look-at point follows the hip x at a fixed height, so hip bobbing shows."""
+  qpos = np.asarray(qpos, np.float64)
+  cam = mujoco.MjvCamera()
+  cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+  cam.azimuth, cam.elevation, cam.distance = 90.0, -10.0, distance
+  cam.lookat[:] = (0.0, 0.0, 0.7 * qpos[0, 1])
+  data = mujoco.MjData(model)
+  with _renderer(model, width, height) as renderer:
+    for q in qpos:
+      data.qpos[:] = q
+      mujoco.mj_forward(model, data)
+      cam.lookat[0] = q[0]
+      renderer.update_scene(data, cam)
+      yield renderer.render()
+
+
+def render_video(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, width=640, height=480,
+                 distance=3.0) -> pathlib.Path:
+  """Writes the (T, nq) `qpos` series as an H.264 MP4 at `fps`; never overwrites `path`."""
+  path = pathlib.Path(path)
+  if path.exists():
+    raise FileExistsError(f"video: {path} exists already")
+  qpos = np.asarray(qpos, np.float64)
+  if qpos.ndim != 2 or qpos.shape[1] != model.nq or len(qpos) == 0:
+    raise ValueError(f"video: qpos must be (T > 0, {model.nq}), got {qpos.shape}")
+  if not fps > 0 or width % 2 or height % 2:
+    raise ValueError(f"video: need fps > 0 and even width, height; got {fps}, {width}x{height}")
+  exe = _ffmpeg()
+  if exe is None:
+    raise VideoUnavailable("no MP4 encoder: install ffmpeg (e.g. apt-get install ffmpeg) or the "
+                           "imageio-ffmpeg package")
+  images = frames(model, qpos, width, height, distance)
+  first = next(images)  # GL fails here, before any file is made
+  path.parent.mkdir(parents=True, exist_ok=True)
+  with tempfile.TemporaryDirectory(prefix=".video.", dir=path.parent) as tmpdir, \
+       tempfile.TemporaryFile() as log, contextlib.closing(images):
+    tmp = os.path.join(tmpdir, path.name)
+    cmd = [exe, "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}",
+           "-r", f"{fps:g}", "-i", "-", "-pix_fmt", "yuv420p", "-vcodec", "libx264", "-f", "mp4", tmp]
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=log)
+    try:
+      for image in itertools.chain([first], images):
+        proc.stdin.write(image.tobytes())
+    except BrokenPipeError:
+      pass  # ffmpeg died; its log says why
+    except BaseException:
+      proc.kill()
+      raise
+    finally:
+      with contextlib.suppress(BrokenPipeError):
+        proc.stdin.close()
+      proc.wait()
+    if proc.returncode != 0:
+      log.seek(0)
+      lines = log.read().decode(errors="replace").strip().splitlines() or [f"exit {proc.returncode}"]
+      raise VideoUnavailable(f"ffmpeg failed: {lines[-1]}")
+    os.link(tmp, path)  # fails, rather than overwrites, if `path` appeared meanwhile
+  return path
