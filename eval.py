@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import pathlib
 import sys
 import time
 
@@ -40,6 +41,7 @@ def parse_args(argv=None):
   ap.add_argument("--grid", nargs="+", default=None, metavar="NAME=VALUES",
                   help="robustness grid, e.g. mass_scale=0.7:1.3:7 length_scale=0.85:1.15:7")
   ap.add_argument("--video", default=None, metavar="FILE.mp4", help="render the plotted instance's walk")
+  ap.add_argument("--video-seconds", type=float, default=10.0, help="seconds of the walk the video shows, from the start")
   ap.add_argument("--duration", type=float, default=100.0, help="seconds to walk")
   ap.add_argument("--engine", choices=["mjx", "c"], default="mjx",
                   help="mjx: one batched call; c: C MuJoCo, one instance after another (reference)")
@@ -70,12 +72,15 @@ def plot_walk(one, inst, out, param_label, what):
                       title=f"{inst.robot}, {what}, {a:.0f}–{min(b, end):.0f} s")
 
 
-def write_video(one, inst, path):
+def write_video(one, inst, path, seconds):
   from mjxbiped import video  # GL is touched only when a video is asked for
   try:
     model = robots.build_model(robots.get_robot(inst.robot, inst.mass_scale, inst.length_scale))
     dt = float(one.time[1] - one.time[0])
-    video.render_video(model, np.asarray(one.qpos), path, fps=1.0 / dt)
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.unlink(missing_ok=True)  # only reached when it was refused or --overwrite given
+    video.render_video(model, np.asarray(cli.window(one, 0.0, seconds).qpos), path, fps=1.0 / dt)
     print(f"video in {path}")
   except video.VideoUnavailable as e:
     print(f"eval.py: no video: {e}")
@@ -90,8 +95,9 @@ def write_csv(path, records):
 
 
 def check_video_path(args):
+  if not args.video_seconds > 0:
+    raise ValueError(f"--video-seconds must be positive, got {args.video_seconds}")
   if args.video is not None:
-    import pathlib
     if pathlib.Path(args.video).exists() and not args.overwrite:
       raise ValueError(f"--video: {args.video} exists; pass --overwrite or choose another file")
 
@@ -164,7 +170,7 @@ def main_checkpoint(args):
   plot_walk(one, insts[k], out, label, f"learner {records[k]['learner']} (seed {records[k]['seed']}), greedy")
   print(f"plots of instance {k} (learner {records[k]['learner']}) in {out}")
   if args.video:
-    write_video(one, insts[k], args.video)
+    write_video(one, insts[k], args.video, args.video_seconds)
 
 
 def main(argv=None):
@@ -209,7 +215,7 @@ def main(argv=None):
     plot_walk(one, instances[k], out, "u: x_ha^f (m)", f"instance {k}: heuristic policy")
     print(f"plots of instance {k} in {out}")
     if args.video:
-      write_video(one, instances[k], args.video)
+      write_video(one, instances[k], args.video, args.video_seconds)
 
 if __name__ == "__main__":
   main()

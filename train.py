@@ -23,7 +23,7 @@ import sys
 import jax
 import numpy as np
 
-from mjxbiped import checkpoint, cli, experiment, learn, plots, stats
+from mjxbiped import checkpoint, cli, experiment, learn, plots, sharding, stats
 
 LEARN_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
                "desired_speed", "ankle_control")
@@ -31,7 +31,7 @@ LEARN_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "step_length
 
 # Options a resumed run may change; every other one is the saved run's.
 RESUME_FREE = ("out", "resume", "overwrite", "max_wall_seconds", "checkpoint_every", "keep_checkpoints",
-               "log_learner")
+               "log_learner", "distributed", "coordinator", "num_processes", "process_id")
 
 
 def parser(suppress: bool = False):
@@ -44,6 +44,12 @@ def parser(suppress: bool = False):
   ap.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
   ap.add_argument("--checkpoint-every", type=int, default=10, help="save a checkpoint every K chunks (0: at the end only)")
   ap.add_argument("--keep-checkpoints", type=int, default=3, help="checkpoints kept in DIR/checkpoints")
+  ap.add_argument("--devices", type=int, default=None, help="shard the learners over the first N devices (default: all)")
+  ap.add_argument("--distributed", action="store_true",
+                  help="join a multi-host run (jax.distributed.initialize; see README)")
+  ap.add_argument("--coordinator", default=None, help="with --distributed: host:port of process 0")
+  ap.add_argument("--num-processes", type=int, default=None, help="with --distributed: processes in the run")
+  ap.add_argument("--process-id", type=int, default=None, help="with --distributed: this process's index")
   ap.add_argument("--implementation", default=None, help="s1 (learn foot placement), s2, s3 (learn swing time)")
   ap.add_argument("--num-seeds", type=int, default=None, help="learners per condition")
   ap.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed, first-seed + 1, ...")
@@ -138,8 +144,29 @@ def condition_label(inst, swept):
   return ", ".join(f"{n}={getattr(inst, n)}" for n in varied) or inst.robot
 
 
+def grid_plots(out, records, swept, cfg):
+  """Per robot, heatmaps over the mass × length grid: median trials to target (censored) and
+  the fraction of learners that reached it."""
+  ms, ls = swept["mass_scale"], swept["length_scale"]
+  for robot in swept["robot"]:
+    med, frac = np.full((len(ls), len(ms)), np.nan), np.full((len(ls), len(ms)), np.nan)
+    for i, lv in enumerate(ls):
+      for j, mv in enumerate(ms):
+        rs = [r for r in records if r["robot"] == robot and r["mass_scale"] == mv and r["length_scale"] == lv]
+        d = stats.describe([r["trials_to_target"] for r in rs], cfg.max_trials)
+        med[i, j], frac[i, j] = d["median"], d["success"]
+    n = len(records) // (len(ms) * len(ls) * len(swept["robot"]))
+    what = f"{robot}, {cfg.implementation}, {n} seeds per cell"
+    plots.heatmap(med, ms, ls, out / f"grid_trials_to_target_{robot}.png", "mass scale", "length scale",
+                  f"median trials to 100 s (not reached: {cfg.max_trials + 1})", what, fmt="{:.0f}")
+    plots.heatmap(frac, ms, ls, out / f"grid_success_{robot}.png", "mass scale", "length scale",
+                  "fraction reaching 100 s", what, vmin=0, vmax=1)
+
+
 def main(argv=None):
   args = parse_args(argv)
+  if args.distributed:
+    sharding.init_distributed(args.coordinator, args.num_processes, args.process_id)
   try:
     if args.resume and args.overwrite:
       raise ValueError("--resume and --overwrite exclude each other")
@@ -155,14 +182,16 @@ def main(argv=None):
     ckpt = checkpoint.Checkpoints(out / "checkpoints", keep=args.keep_checkpoints)
     if args.resume:
       ckpt.latest()  # refuse early when there is nothing to resume
+    mesh = sharding.mesh(args.devices)
   except (ValueError, checkpoint.CheckpointError) as e:
     sys.exit(f"train.py: error: {e}")
 
   dev = jax.devices()[0]
+  lead = jax.process_index() == 0  # writes the merged results (multi-host)
   print(f"preset {args.preset}: {len(who.conditions)} condition(s) × {opt['num_seeds']} seed(s) = {len(who)} "
-        f"learners, {cfg.implementation}, ≤ {cfg.max_trials} trials each, on {dev.platform} ({dev.device_kind})",
-        flush=True)
-  if not args.resume:
+        f"learners, {cfg.implementation}, ≤ {cfg.max_trials} trials each, on {mesh.size} × {dev.platform} "
+        f"({dev.device_kind})", flush=True)
+  if not args.resume and lead:
     experiment.write_json(out / "config.json", dict(
         preset=args.preset, options=opt, learn=dataclasses.asdict(cfg), implementation=dataclasses.asdict(cfg.impl),
         conditions=[dataclasses.asdict(c) for c in who.conditions], seeds=sorted(set(who.seeds)),
@@ -176,8 +205,8 @@ def main(argv=None):
 
   try:
     ln, info = experiment.run(cfg, who, args.base_seed, args.chunk_seconds, progress, args.max_wall_seconds,
-                              ckpt, args.checkpoint_every, args.resume)
-  except checkpoint.CheckpointError as e:
+                              ckpt, args.checkpoint_every, args.resume, args.devices)
+  except (checkpoint.CheckpointError, ValueError) as e:
     sys.exit(f"train.py: error: {e}")
   if args.resume:
     print(f"resumed from checkpoint step {info['first_chunk']} of {out / 'checkpoints'}")
@@ -185,6 +214,12 @@ def main(argv=None):
     print(f"stopped at the wall-time limit: {info['learners'] - info['done']} learner(s) not done "
           "(their trials_to_target is null; stats.json records stopped_early)")
   records = experiment.summary(cfg, who, ln, info["dt"])
+  if jax.process_count() > 1:  # each process's share: the learners on its devices
+    per = info["batch"] // jax.process_count()
+    mine = range(jax.process_index() * per, min((jax.process_index() + 1) * per, len(who)))
+    experiment.write_json(out / f"summary.process{jax.process_index()}.json", [records[k] for k in mine])
+    if not lead:
+      return
   experiment.write_json(out / "summary.json", records)
   experiment.write_curves(out / "learning_curves.csv", who, ln)
 
@@ -201,6 +236,9 @@ def main(argv=None):
   for label, s in by_cond.items():
     print(f"  {label:30s} reached 100 s: {s['success']:.0%}  median {s['median']:g}  p90 {s['p90']:g} trials "
           f"(censored at {cfg.max_trials} + 1)")
+
+  if all(len(swept.get(n, ())) > 1 for n in ("mass_scale", "length_scale")):
+    grid_plots(out, records, swept, cfg)
 
   curves = {label: ln.curve[s["learners"]] for label, s in by_cond.items()}
   plots.learning_curves(curves, out / "learning_curves.png", cfg.target_s, cfg.max_trials,

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import checkpoint, learn, rollout, walk
+from mjxbiped import checkpoint, learn, rollout, sharding, walk
 
 SWEPT_FIELDS = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
                 "desired_speed", "ankle_control")
@@ -43,21 +43,28 @@ class Learners:
   def __len__(self):
     return len(self.cond)
 
+  def padded(self, n: int) -> "Learners":
+    """Padded to n learners with copies of the last (their results are dropped)."""
+    extra = n - len(self)
+    return Learners(self.conditions, self.cond + self.cond[-1:] * extra, self.seeds + self.seeds[-1:] * extra)
+
   def instances(self):
     return [self.conditions[c] for c in self.cond]
 
 
-def fingerprint(cfg: learn.Config, who: Learners, base_seed: int, chunk_steps: int) -> dict:
-  """What makes a run: a checkpoint resumes only the run with the same fingerprint."""
+def fingerprint(cfg: learn.Config, who: Learners, base_seed: int, chunk_steps: int, batch: int | None = None) -> dict:
+  """What makes a run: a checkpoint resumes only the run with the same fingerprint. `batch`:
+  the learners padded to a multiple of the devices (len(who) on one device)."""
   return dict(learn=dataclasses.asdict(cfg), conditions=[dataclasses.asdict(c) for c in who.conditions],
-              cond=list(who.cond), seeds=list(who.seeds), base_seed=base_seed, chunk_steps=chunk_steps)
+              cond=list(who.cond), seeds=list(who.seeds), base_seed=base_seed, chunk_steps=chunk_steps,
+              batch=len(who) if batch is None else batch)
 
 
 def from_fingerprint(run: dict) -> tuple[learn.Config, Learners, int, int]:
-  """(config, learners, base seed, chunk steps) of a saved fingerprint."""
+  """(config, learners, base seed, padded batch size) of a saved fingerprint."""
   return (learn.Config.from_dict(run["learn"]),
           Learners(tuple(walk.Instance(**c) for c in run["conditions"]), tuple(run["cond"]), tuple(run["seeds"])),
-          run["base_seed"], run["chunk_steps"])
+          run["base_seed"], run["batch"])
 
 
 def setup(cfg: learn.Config, who: Learners, base_seed: int = 0):
@@ -71,17 +78,21 @@ def setup(cfg: learn.Config, who: Learners, base_seed: int = 0):
 
 def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 10.0,
         progress: Callable[[dict], None] | None = None, max_wall_s: float | None = None,
-        checkpoints: checkpoint.Checkpoints | None = None, checkpoint_every: int = 0, resume: bool = False):
+        checkpoints: checkpoint.Checkpoints | None = None, checkpoint_every: int = 0, resume: bool = False,
+        devices: int | None = None):
   """Runs every learner to its target or trial limit (or until `max_wall_s` has passed, when
-  `info["stopped_early"]` says so). With `checkpoints`, saves the batch every
-  `checkpoint_every` chunks (0: only at the end) and at the end; `resume` continues from the
-  latest checkpoint of the same run. Returns the final `learn.Learner` batch (numpy) and run
-  statistics."""
+  `info["stopped_early"]` says so), sharded over all devices (or the first `devices`). With
+  `checkpoints`, saves the batch every `checkpoint_every` chunks (0: only at the end) and at
+  the end; `resume` continues from the latest checkpoint of the same run. Returns the final
+  `learn.Learner` batch (numpy, `len(who)` learners) and run statistics."""
   cfg.validate()
-  model, g, gains, task, bounds, ln, dt = setup(cfg, who, base_seed)
+  mesh = sharding.mesh(devices)
+  batch = sharding.padded_size(len(who), mesh)
+  *inputs, dt = setup(cfg, who.padded(batch), base_seed)
+  model, g, gains, task, bounds, ln = sharding.put(tuple(inputs), mesh)
   chunk = max(1, int(round(chunk_s / dt)))
   _, advance = learn.batch_fns(cfg, chunk)
-  run_id = fingerprint(cfg, who, base_seed, chunk)
+  run_id = fingerprint(cfg, who, base_seed, chunk, batch)
   chunks = 0
   if resume:
     ln, meta = checkpoints.restore(ln, run_id)
@@ -97,10 +108,11 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     ln = advance(model, g, gains, task, bounds, ln)
     done = np.asarray(ln.done)
     chunks += 1
+    real = slice(0, len(who))
+    done, ttt, trial = done[real], np.asarray(ln.trials_to_target)[real], np.asarray(ln.trial)[real]
     info = dict(sim_s=chunks * chunk * dt, wall_s=time.perf_counter() - t0, learners=len(who),
-                done=int(done.sum()), succeeded=int((np.asarray(ln.trials_to_target) > 0).sum()),
-                trials=int(np.asarray(ln.trial).sum() - (~done).sum()),
-                steps_per_s=len(who) * chunk / (time.perf_counter() - t))
+                done=int(done.sum()), succeeded=int((ttt > 0).sum()), trials=int(trial.sum() - (~done).sum()),
+                steps_per_s=batch * chunk / (time.perf_counter() - t))
     if checkpoints is not None and checkpoint_every and chunks % checkpoint_every == 0:
       checkpoints.save(chunks, ln, run_id)
       saved = chunks
@@ -108,11 +120,12 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
       progress(info)
   if checkpoints is not None and saved != chunks:
     checkpoints.save(chunks, ln, run_id)
+  ln = jax.tree.map(lambda x: x[:len(who)], sharding.gather(ln))
   done = np.asarray(ln.done)
   info.update(chunks=chunks, sim_s=chunks * chunk * dt, wall_s=time.perf_counter() - t0, learners=len(who),
-              done=int(done.sum()), total_physics_steps=(chunks - first) * chunk * len(who), dt=dt,
-              stopped_early=bool(not done.all()), first_chunk=first)
-  return jax.device_get(ln), info
+              done=int(done.sum()), total_physics_steps=(chunks - first) * chunk * batch, dt=dt,
+              stopped_early=bool(not done.all()), first_chunk=first, devices=mesh.size, batch=batch)
+  return ln, info
 
 
 def summary(cfg: learn.Config, who: Learners, ln, dt: float) -> list[dict]:
@@ -163,4 +176,7 @@ PRESETS = {
     "s2_sf": dict(implementation="s2", robot="spring_flamingo", step_length="0.3", num_seeds=64, max_trials=100),
     "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=100),
     "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100),
+    # S1 learned from scratch on every variant of a mass × length grid, both robots (issue 4).
+    "robustness_grid": dict(implementation="s1", robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
+                            length_scale="0.85:1.15:5", ankle_control="on", num_seeds=16, max_trials=100),
 }

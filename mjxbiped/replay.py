@@ -34,13 +34,14 @@ def load(directory, step: int | None = None) -> Saved:
   ckpt = checkpoint.Checkpoints(directory, read_only=True)
   meta = ckpt.meta(step)
   try:
-    cfg, who, base_seed, _ = experiment.from_fingerprint(meta["run"])
+    cfg, who, base_seed, batch = experiment.from_fingerprint(meta["run"])
     cfg.validate()
   except (KeyError, TypeError, ValueError) as e:
     raise checkpoint.CheckpointError(f"{ckpt.directory}: its run description is unreadable ({e})") from None
-  like = experiment.setup(cfg, who, base_seed)[5]
+  like = experiment.setup(cfg, who.padded(batch), base_seed)[5]
   ln, meta = ckpt.restore(like, step=meta["step"], strict_versions=False)
-  return Saved(cfg, who, jax.device_get(ln.agent), meta["step"], meta)
+  agents = jax.tree.map(lambda x: np.asarray(x)[:len(who)], jax.device_get(ln.agent))
+  return Saved(cfg, who, agents, meta["step"], meta)
 
 
 def parse_learners(text: str, n: int) -> list[int]:

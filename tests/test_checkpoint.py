@@ -86,7 +86,7 @@ def test_another_run_refused(uninterrupted):
   chunk = int(round(CHUNK_S / 0.002))
   like = experiment.setup(CFG, other)[5]
   with pytest.raises(checkpoint.CheckpointError, match="'seeds' differs"):
-    ckpt.restore(like, experiment.fingerprint(CFG, other, 0, chunk))
+    ckpt.restore(like, experiment.fingerprint(CFG, other, 0, chunk, len(other)))
 
 
 def test_torn_save_leaves_the_previous_usable(uninterrupted, tmp_path):

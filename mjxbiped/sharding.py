@@ -1,0 +1,63 @@
+"""The learner batch spread over devices with JAX's own sharding: a 1-D mesh over the learner
+axis, batched leaves split along it, shared ones replicated. Learners never interact, so the
+jitted program needs no communication (XLA's partitioner inserts none; see tests).
+
+A batch that does not divide the device count is padded with copies of its last learner,
+which run like any other and are dropped from every result. Several hosts join through
+`jax.distributed.initialize` (`init_distributed`); the mesh then spans every process's
+devices, each process puts its own shards, and `gather` brings the whole batch to each.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+from jax.experimental import multihost_utils
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+AXIS = "learners"
+
+
+def init_distributed(coordinator: str | None = None, num_processes: int | None = None,
+                     process_id: int | None = None):
+  """Joins a multi-host run; arguments left None are found from the environment (SLURM,
+  Open MPI, TPU pods) as `jax.distributed.initialize` does."""
+  jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
+
+
+def mesh(num_devices: int | None = None) -> Mesh:
+  """A mesh over all devices (of every process), or the first `num_devices`."""
+  devices = jax.devices()
+  if num_devices is not None:
+    if not 1 <= num_devices <= len(devices):
+      raise ValueError(f"--devices must lie in [1, {len(devices)}] (devices here), got {num_devices}")
+    devices = devices[:num_devices]
+  return Mesh(np.asarray(devices), (AXIS,))
+
+
+def padded_size(n: int, m: Mesh) -> int:
+  return -(-n // m.size) * m.size
+
+
+def put(tree, m: Mesh, batched=None):
+  """`tree` on the mesh: leaves marked batched (default: every array leaf) split along their
+  leading axis, the rest replicated; non-array leaves (static model fields) stay as they are."""
+  split, whole = NamedSharding(m, PartitionSpec(AXIS)), NamedSharding(m, PartitionSpec())
+  batched = jax.tree.map(lambda x: isinstance(x, jax.Array), tree) if batched is None else batched
+
+  def one(x, b):
+    if not isinstance(x, jax.Array):
+      return x
+    s = split if b else whole
+    if jax.process_count() == 1:
+      return jax.device_put(x, s)
+    host = np.asarray(jax.device_get(x))  # every process holds the same full value
+    return jax.make_array_from_callback(host.shape, s, lambda idx: host[idx])
+  return jax.tree.map(one, tree, batched)
+
+
+def gather(tree):
+  """The whole batch as numpy on this process (all processes' shards)."""
+  if jax.process_count() == 1:
+    return jax.device_get(tree)
+  return multihost_utils.process_allgather(tree, tiled=True)
