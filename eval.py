@@ -143,7 +143,7 @@ def main_checkpoint(args):
   if len(records) > 16:
     print(f"... {len(records) - 16} more in {out / 'metrics.json'}")
 
-  if len(grid) == 2 or ("mass_scale" in swept and "length_scale" in swept):
+  if "mass_scale" in swept and "length_scale" in swept:
     g2 = {n: swept[n] for n in ("mass_scale", "length_scale")}
     rows = []
     for robot in sorted({r["robot"] for r in records}):

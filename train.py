@@ -36,8 +36,7 @@ RESUME_FREE = ("out", "resume", "overwrite", "max_wall_seconds", "checkpoint_eve
 
 def parser(suppress: bool = False):
   """The command line; with `suppress`, parsing returns only the options actually given."""
-  ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-                               argument_default=argparse.SUPPRESS if suppress else None)
+  ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   ap.add_argument("--preset", default="default", help=f"one of {', '.join(experiment.PRESETS)}")
   ap.add_argument("--out", default=None, help="output directory (default runs/PRESET)")
   ap.add_argument("--overwrite", action="store_true", help="replace the results of an earlier run in --out")

@@ -101,15 +101,14 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   t0 = time.perf_counter()
   saved = chunks if resume else -1
   info = {}
-  while not np.asarray(ln.done).all():
+  done = np.asarray(ln.done)[:len(who)]
+  while not done.all():
     if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
       break
     t = time.perf_counter()
     ln = advance(model, g, gains, task, bounds, ln)
-    done = np.asarray(ln.done)
     chunks += 1
-    real = slice(0, len(who))
-    done, ttt, trial = done[real], np.asarray(ln.trials_to_target)[real], np.asarray(ln.trial)[real]
+    done, ttt, trial = (np.asarray(x)[:len(who)] for x in (ln.done, ln.trials_to_target, ln.trial))
     info = dict(sim_s=chunks * chunk * dt, wall_s=time.perf_counter() - t0, learners=len(who),
                 done=int(done.sum()), succeeded=int((ttt > 0).sum()), trials=int(trial.sum() - (~done).sum()),
                 steps_per_s=batch * chunk / (time.perf_counter() - t))

@@ -1,5 +1,5 @@
-# One GPU call: S2/S3 CMAC layout exploration (64 seeds per robot each) and the S1 run whose
-# checkpoint the robustness evaluation uses, all as concurrent processes sharing the card.
+# One GPU call: S2/S3 CMAC layout exploration (64 seeds per robot each), as concurrent
+# processes sharing the card.
 export XLA_PYTHON_CLIENT_MEM_FRACTION=0.09
 W=${W:-420}
 mkdir -p /tmp/runs
@@ -10,8 +10,5 @@ run s2_w20_4_a10_t32 --preset s2_sf --robot spring_flamingo,m2 --tile-widths 0.2
 run s2_w40_8_a10 --preset s2_sf --robot spring_flamingo,m2 --tile-widths 0.4,0.08,1.0 --action-tile 10
 run s3_w25_5_a10 --preset s3_m2 --tile-widths 0.25,0.05,1.0 --action-tile 10
 run s3_default --preset s3_m2
-run s1 --preset s1 --checkpoint-every 5
 wait
-python eval.py --checkpoint /tmp/runs/s1/checkpoints --grid mass_scale=0.7:1.3:7 length_scale=0.85:1.15:7 \
-  --duration 100 --out /tmp/runs/s1_robustness > /tmp/runs/s1_robustness.log 2>&1
 for f in /tmp/runs/*.log; do echo "== $f"; grep -v -i warp $f | tail -5; done
