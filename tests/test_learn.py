@@ -275,3 +275,12 @@ def test_train_refuses_bad_command_line(tmp_path, capsys, no_compile, argv, need
   assert str(e.value).startswith("train.py: error:")
   assert not out.exists()  # refused before an output directory (or a compile)
   assert capsys.readouterr().out == ""
+
+
+@pytest.mark.parametrize("preset", sorted(experiment.PRESETS))
+def test_presets_resolve(preset):
+  """Every preset is a valid config (resolving compiles nothing); the paper's rows use ≥ 64 seeds."""
+  cfg, who, _, opt = train.resolve(train.parse_args(["--preset", preset]))
+  assert cfg.max_trials >= (150 if preset == "s1_swing_sweep" else 100 if preset != "default" else 1)
+  if preset.startswith("s"):
+    assert opt["num_seeds"] >= 64
