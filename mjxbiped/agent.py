@@ -44,18 +44,23 @@ def init(spec: cmac.Spec, key, alpha, random_offsets: bool = True) -> AgentState
   return AgentState(jnp.zeros(spec.size, jnp.float32), opt_state, offsets)
 
 
-def act(spec: cmac.Spec, state: AgentState, x, epsilon, key) -> jax.Array:
-  """Greedy action index (ties to the first) or, with probability ε, a uniform one."""
-  greedy = jnp.argmax(cmac.q_values(spec, state.weights, state.offsets, x))
+def q(spec: cmac.Spec, state: AgentState, x) -> jax.Array:
+  """Q(x, ·) over the whole action set: (n_actions,)."""
+  return cmac.q_values(spec, state.weights, state.offsets, x)
+
+
+def act(q_x, epsilon, key) -> jax.Array:
+  """Greedy action index for Q-values `q_x` (ties to the first) or, with probability ε, a
+  uniform one."""
   k_explore, k_action = jax.random.split(key)
   explore = jax.random.uniform(k_explore) < epsilon
-  return jnp.where(explore, jax.random.randint(k_action, (), 0, spec.n_actions), greedy).astype(jnp.int32)
+  uniform = jax.random.randint(k_action, (), 0, q_x.shape[-1])
+  return jnp.where(explore, uniform, jnp.argmax(q_x)).astype(jnp.int32)
 
 
-def target(spec: cmac.Spec, state: AgentState, hyper: Hyper, reward, x_next, failed) -> jax.Array:
-  """TD target: R_f on failure, else r + γ max_u′ Q(x′, u′)."""
-  best_next = cmac.q_values(spec, state.weights, state.offsets, x_next).max()
-  return jnp.where(failed, hyper.r_fail, reward + hyper.gamma * best_next)
+def target(hyper: Hyper, reward, q_next, failed) -> jax.Array:
+  """TD target from Q(x′, ·) = `q_next`: R_f on failure, else r + γ max_u′ Q(x′, u′)."""
+  return jnp.where(failed, hyper.r_fail, reward + hyper.gamma * q_next.max())
 
 
 def learn(spec: cmac.Spec, state: AgentState, hyper: Hyper, x, action, tgt, apply) -> tuple[AgentState, jax.Array]:

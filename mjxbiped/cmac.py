@@ -103,9 +103,18 @@ def q_value(spec: Spec, weights, offsets, x, action):
 
 
 def q_values(spec: Spec, weights, offsets, x) -> jax.Array:
-  """Q(x, a) for every action a: (n_actions,)."""
-  idx = jax.vmap(lambda a: indices(spec, offsets, x, a))(jnp.arange(spec.n_actions))
-  return weights[idx].sum(axis=-1)
+  """Q(x, a) for every action a: (n_actions,).
+
+  The action is the grid's last (contiguous) axis, so each tiling's weights for state `x`
+  form one row of `shape[-1]` cells: gather those rows once, then pick each action's cell,
+  rather than gathering n_actions × n_tilings scattered weights (this is the learner's
+  per-physics-step cost).
+  """
+  n_cells = spec.shape[-1]
+  rows = weights[indices(spec, offsets, x, 0)[:, None] + jnp.arange(n_cells)]  # (n_tilings, n_cells)
+  a = jnp.arange(spec.n_actions, dtype=jnp.float32) / spec.action_tile
+  cells = jnp.clip(jnp.floor(a[None, :] + offsets[:, -1:]).astype(jnp.int32), 0, n_cells - 1)
+  return jnp.take_along_axis(rows, cells, axis=1).T.sum(axis=-1)
 
 
 def td_update(spec: Spec, optimizer: optax.GradientTransformation, weights, opt_state, offsets, x,

@@ -200,6 +200,13 @@ def step(action: str, g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos
   return gs_now._replace(t=gs_now.t + dt), tau, events
 
 
+def events(g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos, qvel) -> Events:
+  """The Events that `step` raises at this state, before a policy is asked: a learner reads
+  the stride observation here, picks its action once and hands `step` that value (XLA drops
+  the torques computed here, and shares the kinematics with `step`'s)."""
+  return step(FOOT_X, g, gains, task, gs, qpos, qvel, lambda obs: jnp.float32(0.0), 0.0)[2]
+
+
 def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
   z, pitch, speed = qpos[1], qpos[2], qvel[0]
   q_legs = (qpos[3:6], qpos[6:9])

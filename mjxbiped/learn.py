@@ -151,18 +151,20 @@ def make(cfg: Config):
     hp = hyper()
     dt = model.opt.timestep
     key, k_act = jax.random.split(ln.key)
-    choose = lambda x: agent.act(spec, ln.agent, x, hp.epsilon, k_act)
-    policy = lambda _, obs: actions[choose(stride_state(obs))]
-    sim, ev, fell = rollout.sim_step(impl.action, policy, model, g, gains, task, bounds, None, ln.sim,
-                                     restart_diverged=False)  # every failed trial restarts below
+    # Q(x′, ·) once per physics step serves the policy and the TD target alike; reading the
+    # weights once also lets XLA update them in place instead of copying the table.
+    d = ln.sim.data
+    x_new = stride_state(ctl.events(g, gains, task, ln.sim.gait, d.qpos, d.qvel).obs)
+    q_new = agent.q(spec, ln.agent, x_new)
+    a_new = agent.act(q_new, hp.epsilon, k_act)
+    sim, ev, fell = rollout.sim_step(impl.action, lambda *_: actions[a_new], model, g, gains, task, bounds,
+                                     None, ln.sim, restart_diverged=False)  # failed trials restart below
     live = ~ln.done
 
     # A new stride: reward the pending action with r + γ max Q(x′), make the new one pending.
-    x_new = stride_state(ev.obs)
-    a_new = choose(x_new)
     first = ln.sim.gait.fresh  # the trial's first stride has no pending action
     reward = -impl.k_r * jnp.abs(ev.vpcom_speed - task.desired_speed) if impl.myopic else jnp.float32(0.0)
-    tgt = agent.target(spec, ln.agent, hp, reward, x_new, False)
+    tgt = agent.target(hp, reward, q_new, False)
     ag, _ = agent.learn(spec, ln.agent, hp, ln.prev_x, ln.prev_a, tgt, live & ev.stride_start & ~first)
     prev_x = jnp.where(ev.stride_start, x_new, ln.prev_x)
     prev_a = jnp.where(ev.stride_start, a_new, ln.prev_a)

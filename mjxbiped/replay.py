@@ -91,8 +91,7 @@ def instances(saved: Saved, learners: Sequence[int], variants: Sequence[dict]) -
 def greedy(cfg: learn.Config):
   """policy(agent state, stride obs) → action value, greedy (ε = 0, ties to the first)."""
   spec, actions = cfg.spec(), jnp.asarray(cfg.impl.actions, jnp.float32)
-  key = jax.random.key(0)  # unused at ε = 0
-  return lambda state, obs: actions[agent.act(spec, state, learn.stride_state(obs), 0.0, key)]
+  return lambda state, obs: actions[jnp.argmax(agent.q(spec, state, learn.stride_state(obs)))]
 
 
 def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instance], duration: float,

@@ -16,10 +16,12 @@ X = jnp.asarray([0.2, 0.05, 0.25])
 X_NEXT = jnp.asarray([0.9, 0.05, 0.25])
 A = 4
 
-target_fn = jax.jit(agent.target, static_argnums=0)
+target_fn = jax.jit(lambda spec, state, hp, r, x, failed: agent.target(hp, r, agent.q(spec, state, x), failed),
+                    static_argnums=0)
 learn_fn = jax.jit(agent.learn, static_argnums=0)
 q_fn = jax.jit(cmac.q_values, static_argnums=0)
-act_fn = jax.jit(jax.vmap(agent.act, in_axes=(None, None, None, None, 0)), static_argnums=0)
+act_fn = jax.jit(jax.vmap(lambda spec, state, x, eps, key: agent.act(agent.q(spec, state, x), eps, key),
+                          in_axes=(None, None, None, None, 0)), static_argnums=0)
 
 
 def hyper(alpha=0.5, gamma=0.9, epsilon=0.0, r_fail=-1.0):
@@ -165,13 +167,13 @@ def lowered_state():
 
 def test_epsilon_zero_never_explores():
   spec, state = lowered_state()
-  acts = np.asarray(jax.jit(jax.vmap(lambda key: agent.act(spec, state, X, 0.0, key)))(KEYS))
+  acts = np.asarray(jax.jit(jax.vmap(lambda key: agent.act(agent.q(spec, state, X), 0.0, key)))(KEYS))
   assert np.all(acts == 7)
 
 
 def test_epsilon_one_is_uniform():
   spec, state = lowered_state()
-  acts = np.asarray(jax.jit(jax.vmap(lambda key: agent.act(spec, state, X, 1.0, key)))(KEYS))
+  acts = np.asarray(jax.jit(jax.vmap(lambda key: agent.act(agent.q(spec, state, X), 1.0, key)))(KEYS))
   counts = np.bincount(acts, minlength=21)
   assert len(counts) == 21 and np.all(counts > 0), counts
   assert counts.max() <= 3 * counts.mean(), counts
@@ -181,7 +183,7 @@ def test_epsilon_one_is_uniform():
 
 def test_epsilon_explores_that_often():
   spec, state = lowered_state()
-  acts = np.asarray(jax.jit(jax.vmap(lambda key: agent.act(spec, state, X, 0.3, key)))(KEYS))
+  acts = np.asarray(jax.jit(jax.vmap(lambda key: agent.act(agent.q(spec, state, X), 0.3, key)))(KEYS))
   # Non-greedy with probability 0.3 × 20/21 (exploring may pick the greedy action too).
   np.testing.assert_allclose(np.mean(acts != 7), 0.3 * 20 / 21, atol=0.03)
 
