@@ -148,6 +148,22 @@ def test_done_learners_stop_counting(trained):
     np.testing.assert_array_equal(more[name], v, err_msg=name)
 
 
+def table_copies(hlo: str, shape) -> list[str]:
+  """Instructions of compiled HLO text that copy a whole f32 array of `shape`."""
+  dims = ",".join(map(str, shape))
+  return re.findall(rf"= f32\[{dims}\]\{{[0-9,]*\}} copy\(.*", hlo)
+
+
+def test_cmac_tables_updated_in_place(trained):
+  # Reading the weights in several places once made XLA copy every learner's whole table
+  # twice per physics step (half the throughput with 32 tilings); the chunk must scatter
+  # its updates in place.
+  ln, _, rec = trained
+  hlo = rec["advance"].lower(*rec["args"], ln).compile().as_text()
+  assert "scatter" in hlo
+  assert table_copies(hlo, ln.agent.weights.shape) == []
+
+
 def test_stride_log(trained):
   ln, _, _ = trained
   actions = np.asarray(CFG.impl.actions, np.float32)
