@@ -121,28 +121,51 @@ def time_series(rec_one, path, desired_speed, desired_hip_height, param_label="x
   return _save(fig, path, title if n == len(t) else f"{title} (failed at {t[n]:.2f} s)")
 
 
-def learning_curves(curves: dict, path, target_s: float, limit: int, title="Learning curves"):
+def _median_band(ax, c, target_s, color, label):
+  """One condition's median and quartile band of seconds walked per trial."""
+  c = np.array(c, np.float64)
+  reached = np.maximum.accumulate(np.nan_to_num(c, nan=0.0) >= target_s - 1e-6, axis=1)
+  c = np.where(reached & np.isnan(c), target_s, c)
+  trials = np.arange(1, c.shape[1] + 1)
+  with warnings.catch_warnings():  # trials no learner ran are all-NaN columns: left blank
+    warnings.simplefilter("ignore", RuntimeWarning)
+    q25, q50, q75 = (np.nanpercentile(c, q, axis=0) for q in (25, 50, 75))
+  ok = ~np.isnan(q50)
+  ax.plot(trials[ok], q50[ok], color=color, lw=1.5, label=f"{label} (median, n={c.shape[0]})")
+  ax.fill_between(trials[ok], q25[ok], q75[ok], color=color, alpha=0.2, lw=0)
+  ax.axhline(target_s, color="0.4", ls="--", lw=1.0)
+  ax.grid(alpha=0.3)
+
+
+def learning_curves(curves: dict, path, target_s: float, limit: int, title="Learning curves",
+                    overlay_max: int = 6):
   """Figs. 5/7/8/12: seconds walked per trial, median and quartile band across seeds, per
   condition. `curves` maps a label to a (seeds, trials) array (NaN where not run); a learner
-  that reached the target counts as walking it in every later trial."""
-  fig = _figure(8.0, 4.5)
-  ax = fig.add_subplot()
-  for i, (label, c) in enumerate(curves.items()):
-    c = np.array(c, np.float64)
-    reached = np.maximum.accumulate(np.nan_to_num(c, nan=0.0) >= target_s - 1e-6, axis=1)
-    c = np.where(reached & np.isnan(c), target_s, c)
-    trials = np.arange(1, c.shape[1] + 1)
-    with warnings.catch_warnings():  # trials no learner ran are all-NaN columns: left blank
-      warnings.simplefilter("ignore", RuntimeWarning)
-      q25, q50, q75 = (np.nanpercentile(c, q, axis=0) for q in (25, 50, 75))
-    ok = ~np.isnan(q50)
-    ax.plot(trials[ok], q50[ok], color=f"C{i}", lw=1.5, label=f"{label} (median, n={c.shape[0]})")
-    ax.fill_between(trials[ok], q25[ok], q75[ok], color=f"C{i}", alpha=0.2, lw=0)
-  ax.axhline(target_s, color="0.4", ls="--", lw=1.0)
-  ax.set(xlabel="trial", ylabel="time walked (s)", xlim=(1, limit), ylim=(0, target_s * 1.05))
-  ax.legend(loc="upper left", fontsize="small")
-  ax.grid(alpha=0.3)
-  return _save(fig, path, f"{title} (band: quartiles; trial limit {limit})")
+  that reached the target counts as walking it in every later trial. Up to `overlay_max`
+  conditions share one axes; more (a grid sweep) get one small panel each."""
+  title = f"{title} (band: quartiles; trial limit {limit})"
+  if len(curves) <= overlay_max:
+    fig = _figure(8.0, 4.5)
+    ax = fig.add_subplot()
+    for i, (label, c) in enumerate(curves.items()):
+      _median_band(ax, c, target_s, f"C{i}", label)
+    ax.set(xlabel="trial", ylabel="time walked (s)", xlim=(1, limit), ylim=(0, target_s * 1.05))
+    ax.legend(loc="upper left", fontsize="small")
+    return _save(fig, path, title)
+  cols = int(np.ceil(np.sqrt(len(curves))))
+  rows = -(-len(curves) // cols)
+  lines = max(label.count(", ") + 1 for label in curves)
+  fig = _figure(2.6 * cols, (1.7 + 0.15 * lines) * rows + 0.6)
+  axes = fig.subplots(rows, cols, sharex=True, sharey=True, squeeze=False).ravel()
+  for ax, (label, c) in zip(axes, curves.items()):
+    _median_band(ax, c, target_s, "C0", label)
+    ax.set_title(label.replace(", ", "\n"), fontsize="x-small")  # one swept value a line
+    ax.set(xlim=(1, limit), ylim=(0, target_s * 1.05))
+  for ax in axes[len(curves):]:
+    ax.set_axis_off()
+  fig.supxlabel("trial")
+  fig.supylabel("time walked (s): median, quartile band")
+  return _save(fig, path, title)
 
 
 def stride_sequences(log, trials, path, action_label="x_ha^f (m)", title="Actions and velocity per trial"):

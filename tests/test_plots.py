@@ -42,3 +42,19 @@ def test_stick_diagram_refuses_unknown_leg(tmp_path):
   g, rec = synthetic_record()
   with pytest.raises(ValueError, match="leg"):
     plots.stick_diagram(g, rec.qpos, rec.time, tmp_path / "x.png", leg="middle")
+
+
+def png_size(path):
+  data = path.read_bytes()
+  return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+
+
+@pytest.mark.parametrize("n_conditions", [2, 9])
+def test_learning_curves_write_png(tmp_path, n_conditions):
+  # A few conditions share one axes; a grid sweep gets a panel each (3 × 3 here, 2.6 in wide).
+  rng = np.random.default_rng(1)
+  curves = {f"mass_scale={m}, length_scale={k}": np.where(rng.random((4, 12)) < 0.8, rng.random((4, 12)) * 100, np.nan)
+            for m, k in zip(range(n_conditions), range(n_conditions))}
+  path = plots.learning_curves(curves, tmp_path / "curves.png", 100.0, 12)
+  assert is_png(path)
+  assert png_size(path)[0] == (960 if n_conditions == 2 else round(3 * 2.6 * 120))
