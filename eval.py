@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from mjxbiped import checkpoint, cli, plots, reference, replay, robots, walk
+from mjxbiped import controller as ctl
 
 STICK_WINDOW = 2.0  # s: the stick diagram shows the last seconds of the walk (the steady gait)
 SERIES_WINDOW = 10.0  # s: a close-up of the start, besides the whole walk
@@ -48,9 +49,7 @@ def parse_args(argv=None):
   ap.add_argument("--out", required=True, help="output directory")
   ap.add_argument("--overwrite", action="store_true", help="replace an existing DIR/metrics.json")
   ap.add_argument("--plot-instance", type=int, default=0, help="instance whose gait is plotted")
-  for name in EVAL_SWEPT:
-    _, default, help_ = cli.SWEPT[name]
-    ap.add_argument("--" + name.replace("_", "-"), dest=name, default=None, help=f"{help_} [swept; default {default}]")
+  cli.add_swept_args(ap, EVAL_SWEPT)
   return ap.parse_args(argv)
 
 
@@ -166,8 +165,7 @@ def main_checkpoint(args):
   _, series = replay.evaluate(saved, [learners[k // len(variants)]], [insts[k]], args.duration,
                                     record_every=10)
   one = cli.take(series, 0)
-  label = "u: x_ha^f (m)" if saved.cfg.impl.action == "foot_x" else "u: T_s (s)"
-  plot_walk(one, insts[k], out, label, f"learner {records[k]['learner']} (seed {records[k]['seed']}), greedy")
+  plot_walk(one, insts[k], out, cli.param_label(saved.cfg.impl.action), f"learner {records[k]['learner']} (seed {records[k]['seed']}), greedy")
   print(f"plots of instance {k} (learner {records[k]['learner']}) in {out}")
   if args.video:
     write_video(one, insts[k], args.video, args.video_seconds)
@@ -212,7 +210,7 @@ def main(argv=None):
   if series is not None:
     k = args.plot_instance
     one = cli.take(series, k)
-    plot_walk(one, instances[k], out, "u: x_ha^f (m)", f"instance {k}: heuristic policy")
+    plot_walk(one, instances[k], out, cli.param_label(ctl.FOOT_X), f"instance {k}: heuristic policy")
     print(f"plots of instance {k} in {out}")
     if args.video:
       write_video(one, instances[k], args.video, args.video_seconds)

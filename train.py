@@ -63,9 +63,7 @@ def parser(suppress: bool = False):
   ap.add_argument("--max-wall-seconds", type=float, default=None,
                   help="stop after this much wall time; learners not done then count as not reached")
   ap.add_argument("--log-learner", type=int, default=0, help="learner whose actions are plotted per trial (Fig. 6)")
-  for name in LEARN_SWEPT:
-    _, default, help_ = cli.SWEPT[name]
-    ap.add_argument("--" + name.replace("_", "-"), dest=name, default=None, help=f"{help_} [swept; default {default}]")
+  cli.add_swept_args(ap, LEARN_SWEPT)
   if suppress:
     for a in ap._actions:
       a.default = argparse.SUPPRESS
@@ -245,8 +243,8 @@ def main(argv=None):
   k = args.log_learner
   ran = int(np.sum(~np.isnan(ln.curve[k])))
   chosen = sorted({t for t in (1, 5, 10, 15, ran - 1, ran) if 1 <= t <= ran})
-  label = "u: x_ha^f (m)" if cfg.impl.action == "foot_x" else "u: T_s (s)"
-  plots.stride_sequences(ln.log[k], chosen, out / "stride_sequences.png", action_label=label,
+  plots.stride_sequences(ln.log[k], chosen, out / "stride_sequences.png",
+                         action_label=cli.param_label(cfg.impl.action),
                          title=f"learner {k} (seed {who.seeds[k]}): actions and ẋ⁺ per stride")
   print(f"results in {out}")
 

@@ -12,6 +12,7 @@ import jax
 import numpy as np
 
 from mjxbiped import robots, sweep
+from mjxbiped.controller import FOOT_X
 from mjxbiped.walk import Instance
 
 # Swept options: name → (cast, default, help). Each takes `v`, `a,b,c` or `LO:HI:N`.
@@ -28,10 +29,17 @@ SWEPT = {
 
 
 def add_swept_args(ap: argparse.ArgumentParser, names):
+  """The swept options `names`, parsed to None when not given (a preset or SWEPT's default
+  fills them in later)."""
   for name in names:
     _, default, help_ = SWEPT[name]
-    ap.add_argument("--" + name.replace("_", "-"), dest=name, default=default,
+    ap.add_argument("--" + name.replace("_", "-"), dest=name, default=None,
                     help=f"{help_} [swept; default {default}]")
+
+
+def param_label(action: str) -> str:
+  """Axis label of the swing parameter a policy sets (controller.FOOT_X or SWING_TIME)."""
+  return "u: x_ha^f (m)" if action == FOOT_X else "u: T_s (s)"
 
 
 def swept_values(args, names=None) -> dict[str, list]:

@@ -99,19 +99,22 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     chunks = meta["step"]
   first = chunks
   t0 = time.perf_counter()
+
+  def counts(ln):
+    """Progress of the real learners (padding left out), fetched from every process."""
+    done, ttt, trial = (x[:len(who)] for x in sharding.gather((ln.done, ln.trials_to_target, ln.trial)))
+    return dict(sim_s=chunks * chunk * dt, wall_s=time.perf_counter() - t0, learners=len(who),
+                done=int(done.sum()), succeeded=int((ttt > 0).sum()), trials=int(trial.sum() - (~done).sum()))
+
   saved = chunks if resume else -1
-  info = {}
-  done = np.asarray(ln.done)[:len(who)]
-  while not done.all():
+  info = counts(ln)
+  while info["done"] < len(who):
     if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
       break
     t = time.perf_counter()
     ln = advance(model, g, gains, task, bounds, ln)
     chunks += 1
-    done, ttt, trial = (np.asarray(x)[:len(who)] for x in (ln.done, ln.trials_to_target, ln.trial))
-    info = dict(sim_s=chunks * chunk * dt, wall_s=time.perf_counter() - t0, learners=len(who),
-                done=int(done.sum()), succeeded=int((ttt > 0).sum()), trials=int(trial.sum() - (~done).sum()),
-                steps_per_s=batch * chunk / (time.perf_counter() - t))
+    info = dict(counts(ln), steps_per_s=batch * chunk / (time.perf_counter() - t))
     if checkpoints is not None and checkpoint_every and chunks % checkpoint_every == 0:
       checkpoints.save(chunks, ln, run_id)
       saved = chunks
@@ -119,12 +122,10 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
       progress(info)
   if checkpoints is not None and saved != chunks:
     checkpoints.save(chunks, ln, run_id)
-  ln = jax.tree.map(lambda x: x[:len(who)], sharding.gather(ln))
-  done = np.asarray(ln.done)
-  info.update(chunks=chunks, sim_s=chunks * chunk * dt, wall_s=time.perf_counter() - t0, learners=len(who),
-              done=int(done.sum()), total_physics_steps=(chunks - first) * chunk * batch, dt=dt,
-              stopped_early=bool(not done.all()), first_chunk=first, devices=mesh.size, batch=batch)
-  return ln, info
+  info.update(counts(ln), chunks=chunks, total_physics_steps=(chunks - first) * chunk * batch, dt=dt,
+              first_chunk=first, devices=mesh.size, batch=batch)
+  info["stopped_early"] = info["done"] < len(who)
+  return jax.tree.map(lambda x: x[:len(who)], sharding.gather(ln)), info
 
 
 def summary(cfg: learn.Config, who: Learners, ln, dt: float) -> list[dict]:

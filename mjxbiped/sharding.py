@@ -1,5 +1,5 @@
 """The learner batch spread over devices with JAX's own sharding: a 1-D mesh over the learner
-axis, batched leaves split along it, shared ones replicated. Learners never interact, so the
+axis, every array leaf split along its leading (learner) axis. Learners never interact, so the
 jitted program needs no communication (XLA's partitioner inserts none; see tests).
 
 A batch that does not divide the device count is padded with copies of its last learner,
@@ -39,21 +39,19 @@ def padded_size(n: int, m: Mesh) -> int:
   return -(-n // m.size) * m.size
 
 
-def put(tree, m: Mesh, batched=None):
-  """`tree` on the mesh: leaves marked batched (default: every array leaf) split along their
-  leading axis, the rest replicated; non-array leaves (static model fields) stay as they are."""
-  split, whole = NamedSharding(m, PartitionSpec(AXIS)), NamedSharding(m, PartitionSpec())
-  batched = jax.tree.map(lambda x: isinstance(x, jax.Array), tree) if batched is None else batched
+def put(tree, m: Mesh):
+  """`tree` on the mesh: every array leaf split along its leading (learner) axis; non-array
+  leaves (static model fields) stay as they are."""
+  split = NamedSharding(m, PartitionSpec(AXIS))
 
-  def one(x, b):
+  def one(x):
     if not isinstance(x, jax.Array):
       return x
-    s = split if b else whole
     if jax.process_count() == 1:
-      return jax.device_put(x, s)
+      return jax.device_put(x, split)
     host = np.asarray(jax.device_get(x))  # every process holds the same full value
-    return jax.make_array_from_callback(host.shape, s, lambda idx: host[idx])
-  return jax.tree.map(one, tree, batched)
+    return jax.make_array_from_callback(host.shape, split, lambda idx: host[idx])
+  return jax.tree.map(one, tree)
 
 
 def gather(tree):
