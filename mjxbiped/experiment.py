@@ -162,7 +162,10 @@ def write_json(path: pathlib.Path, obj):
   path.write_text(json.dumps(obj, indent=1, default=lambda v: v.item() if isinstance(v, np.generic) else str(v)))
 
 
-S2_CMAC = dict(tile_widths="0.25,0.05,1.0", action_tile=6, tilings=32)
+# Finer tiles than S1's default layout, for the tasks where what walks is a narrow band of the
+# action in (ẋ⁺, x_ha⁺): S2's swing times, and S1's foot placement at long swing times (T_s 0.4
+# learned in 24/24 runs with it, against 3/8 with the default; s1_swing_cmac_exploration.json).
+FINE_CMAC = dict(tile_widths="0.25,0.05,1.0", action_tile=6, tilings=32)
 
 # Named presets: the rows of SPEC §4, and a small default sweep for a 2-core CPU.
 # Each maps command-line option names to their values (swept options in the one syntax).
@@ -174,12 +177,11 @@ PRESETS = {
     "s1_limp": dict(implementation="s1", robot="spring_flamingo", swing_time="0.3", ankle_control="off",
                     num_seeds=64, max_trials=100),
     "s1_swing_sweep": dict(implementation="s1", robot="spring_flamingo", swing_time="0.2,0.3,0.4,0.5",
-                           initial_speed="0", ankle_control="on", num_seeds=64, max_trials=150),
-    # S2 needs finer tiles than S1's: what walks is a narrow band of T_s in (ẋ⁺, x_ha⁺) (issue-3
-    # note; results/learning/s2_cmac_exploration.json: best of the layouts tried on 8 seeds).
+                           initial_speed="0", ankle_control="on", num_seeds=64, max_trials=150, **FINE_CMAC),
+    # S2's layout: the best of those tried on 8 seeds (results/learning/s2_cmac_exploration.json).
     "s2_sf": dict(implementation="s2", robot="spring_flamingo", step_length="0.3", num_seeds=64, max_trials=100,
-                  **S2_CMAC),
-    "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=100, **S2_CMAC),
+                  **FINE_CMAC),
+    "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=100, **FINE_CMAC),
     "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100),
     # S1 learned from scratch on every variant of a mass × length grid, both robots (issue 4).
     "robustness_grid": dict(implementation="s1", robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
