@@ -53,7 +53,7 @@ def parse_args(argv=None):
   return ap.parse_args(argv)
 
 
-EVAL_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "initial_speed", "ankle_control")
+EVAL_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "initial_speed", "ankle_control", "ankle_gain")
 VARIANT = ("robot", "mass_scale", "length_scale")  # what --checkpoint may vary; the task is the run's
 
 

@@ -25,6 +25,7 @@ SWEPT = {
     "initial_speed": (float, "0.4", "hip speed of the standing start, m/s"),
     "desired_speed": (float, "0.7", "desired walking speed, m/s"),
     "ankle_control": (sweep.on_off, "on", "on: stance-ankle speed control (eq. 4-6); off: limp ankle"),
+    "ankle_gain": (float, "20", "B_a of eq. 4, stance-ankle torque per m/s of speed error (N s)"),
 }
 
 

@@ -39,7 +39,7 @@ class Gains(NamedTuple):
   t_lift: float  # t1: time to reach the lift height (s)
   v_descend: float  # swing-foot descent speed after T_swing (m/s)
   handover: float  # double-support load hand-over after touch-down (s)
-  b_ankle: float  # B_a of eq. 4 (N m s/m)
+  b_ankle: float  # B_a of eq. 4 (N s); walk.Instance.ankle_gain sets it per instance
   k_toe: float  # K_au of eq. 5
   k_heel: float  # K_al of eq. 6
   k_foot: float  # foot-flat PD on the absolute foot angle (N m/rad) ...

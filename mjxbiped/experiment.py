@@ -22,7 +22,7 @@ import numpy as np
 from mjxbiped import checkpoint, learn, rollout, sharding, walk
 
 SWEPT_FIELDS = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
-                "desired_speed", "ankle_control")
+                "desired_speed", "ankle_control", "ankle_gain")
 
 
 @dataclasses.dataclass(frozen=True)

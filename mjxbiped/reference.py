@@ -45,7 +45,7 @@ def walk_c(inst: Instance, duration: float, solver: str = "fast"):
     raise ValueError(f"solver must be 'fast' or 'default', got {solver!r}")
   d = mujoco.MjData(m)
   g = robots.geometry(p)
-  gains = jax.tree.map(jnp.float32, ctl.GAINS[inst.robot])
+  gains = jax.tree.map(jnp.float32, inst.gains())
   task = ctl.Task(*(jnp.float32(v) for v in (inst.swing_time, inst.step_length, inst.desired_speed,
                                               inst.initial_speed, float(inst.ankle_control))))
   pp = policies.lip_params(g, gains, task, jnp.asarray(policies.LIP_COEFFS[inst.robot], jnp.float32))

@@ -30,6 +30,11 @@ class Instance:
   initial_speed: float = 0.4
   desired_speed: float = 0.7
   ankle_control: bool = True
+  ankle_gain: float = 20.0  # B_a of eq. 4 (N s): the paper gives none; SPEC's probe used 20
+
+  def gains(self) -> ctl.Gains:
+    """The robot's controller gains with this instance's ankle gain."""
+    return ctl.GAINS[self.robot]._replace(b_ankle=float(self.ankle_gain))
 
   def validate(self):
     """Refuses bad settings with a message naming the field (before anything compiles)."""
@@ -43,6 +48,8 @@ class Instance:
         raise ValueError(f"{name} must be positive, got {v}")
     if not math.isfinite(self.initial_speed) or not 0 <= self.initial_speed <= 1.3:
       raise ValueError(f"initial_speed must lie in [0, 1.3] m/s (inside the failure bounds), got {self.initial_speed}")
+    if not math.isfinite(self.ankle_gain) or self.ankle_gain < 0:
+      raise ValueError(f"ankle_gain must be >= 0, got {self.ankle_gain}")
     return self
 
 
@@ -75,7 +82,8 @@ def build_batch(instances: Sequence[Instance]):
   task = ctl.Task(swing_time=field("swing_time"), step_length=field("step_length"),
                   desired_speed=field("desired_speed"), initial_speed=field("initial_speed"),
                   ankle_control=field("ankle_control"))
-  return model, pick(geoms), pick(gains), jax.tree.map(jnp.asarray, task), float(models[0].opt.timestep)
+  gains = pick(gains)._replace(b_ankle=jnp.asarray(field("ankle_gain")))
+  return model, pick(geoms), gains, jax.tree.map(jnp.asarray, task), float(models[0].opt.timestep)
 
 
 def bounds(n: int, values=rollout.S1_BOUNDS) -> rollout.Bounds:
@@ -110,6 +118,6 @@ def run_heuristic(instances: Sequence[Instance], duration: float, record_every: 
          for key, v in metrics.items()}
     r.update(robot=inst.robot, mass_scale=inst.mass_scale, length_scale=inst.length_scale,
              swing_time=inst.swing_time, initial_speed=inst.initial_speed,
-             ankle_control=inst.ankle_control, duration_s=n_steps * dt)
+             ankle_control=inst.ankle_control, ankle_gain=inst.ankle_gain, duration_s=n_steps * dt)
     records.append(r)
   return records, jax.device_get(rec)

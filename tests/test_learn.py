@@ -271,6 +271,7 @@ def test_num_seeds_refused():
     (["--implementation", "s9"], "implementation"),
     (["--robot", "atlas"], "robot"),
     (["--swing-time", "0.1"], "swing_time"),
+    (["--ankle-gain", "-5"], "ankle_gain"),
     (["--tilings", "0"], "tilings"),
     (["--action-tile", "0"], "action_tile"),
     (["--num-seeds", "0"], "num[-_]seeds"),
@@ -300,3 +301,10 @@ def test_presets_resolve(preset):
   assert cfg.max_trials >= (150 if preset == "s1_swing_sweep" else 100 if preset != "default" else 1)
   if preset.startswith("s"):
     assert opt["num_seeds"] >= 64
+
+
+def test_ankle_gain_is_swept():
+  """--ankle-gain takes the swept syntax and forms conditions like any other swept option."""
+  _, who, swept, _ = train.resolve(train.parse_args(["--preset", "s1", "--ankle-gain", "20,160", "--num-seeds", "2"]))
+  assert swept["ankle_gain"] == [20.0, 160.0]
+  assert [c.ankle_gain for c in who.conditions] == [20.0, 160.0] and len(who) == 4

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import eval as eval_cli
+from mjxbiped import controller as ctl
 from mjxbiped import walk
 
 DURATION = 4.0
@@ -49,6 +50,18 @@ def test_limp_ankle_is_a_different_controller():
   assert records[0]["distance_m"] != records[1]["distance_m"]
 
 
+def test_ankle_gain_reaches_the_physics():
+  """--ankle-gain sets B_a per instance; its default is the gain every robot had before."""
+  insts = [walk.Instance(), walk.Instance(ankle_gain=160.0), walk.Instance(robot="m2")]
+  _, _, gains, _, _ = walk.build_batch(insts)
+  np.testing.assert_array_equal(gains.b_ankle, [20.0, 160.0, 20.0])
+  for inst, k in zip(insts, range(3)):
+    assert inst.gains().b_ankle == gains.b_ankle[k]
+    assert inst.gains()._replace(b_ankle=0.0) == ctl.GAINS[inst.robot]._replace(b_ankle=0.0)
+  records, _ = walk.run_heuristic(insts[:2], 1.0, record_every=0)
+  assert records[0]["distance_m"] != records[1]["distance_m"]
+
+
 @pytest.mark.parametrize("argv,needle", [
     (["--robot", "atlas"], "robot"),
     (["--mass-scale", "1.2:0.8:3"], "mass-scale"),
@@ -57,6 +70,8 @@ def test_limp_ankle_is_a_different_controller():
     (["--swing-time", "0.1"], "swing_time"),
     (["--length-scale", "0.9:1.1"], "length-scale"),
     (["--ankle-control", "maybe"], "ankle-control"),
+    (["--ankle-gain", "-1"], "ankle_gain"),
+    (["--ankle-gain", "nan"], "ankle-gain"),
     (["--duration", "-5"], "duration"),
 ])
 def test_bad_input_refused(tmp_path, capsys, argv, needle):
