@@ -62,6 +62,7 @@ def build_batch(instances: Sequence[Instance]):
   """(model, geometry, gains, task, dt) with a leading batch axis, one entry per instance.
 
   Each distinct (robot, mass scale, length scale) is compiled once; instances gather from them.
+  Gains are per instance (`Instance.gains`: the robot's, with the instance's ankle gain).
   """
   if not instances:
     raise ValueError("no instances to run")
@@ -72,18 +73,18 @@ def build_batch(instances: Sequence[Instance]):
     key = (inst.robot, inst.mass_scale, inst.length_scale)
     if key not in variants:
       p = robots.get_robot(*key)
-      variants[key] = (len(variants), robots.build_model(p), robots.geometry(p, xp=np), ctl.GAINS[inst.robot])
+      variants[key] = (len(variants), robots.build_model(p), robots.geometry(p, xp=np))
     index.append(variants[key][0])
   index = np.asarray(index)
-  _, models, geoms, gains = zip(*variants.values())
-  pick = lambda trees: jax.tree.map(lambda x: x[index], _stack(trees))
+  _, models, geoms = zip(*variants.values())
   model = robots.stack_models([models[i] for i in index])
   field = lambda f, cast=float: np.asarray([cast(getattr(i, f)) for i in instances], np.float32)
   task = ctl.Task(swing_time=field("swing_time"), step_length=field("step_length"),
                   desired_speed=field("desired_speed"), initial_speed=field("initial_speed"),
                   ankle_control=field("ankle_control"))
-  gains = pick(gains)._replace(b_ankle=jnp.asarray(field("ankle_gain")))
-  return model, pick(geoms), gains, jax.tree.map(jnp.asarray, task), float(models[0].opt.timestep)
+  geom = jax.tree.map(lambda x: x[index], _stack(geoms))
+  gains = _stack([inst.gains() for inst in instances])
+  return model, geom, gains, jax.tree.map(jnp.asarray, task), float(models[0].opt.timestep)
 
 
 def bounds(n: int, values=rollout.S1_BOUNDS) -> rollout.Bounds:
