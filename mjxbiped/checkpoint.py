@@ -92,7 +92,34 @@ class Checkpoints:
       raise CheckpointError(f"{self.directory / str(step)}: checkpoint format {found!r}, this version reads {FORMAT}")
     return meta
 
-  def restore(self, like, run: dict | None = None, step: int | None = None, strict_versions: bool = True):
+  def restore_part(self, prefix: str, like, step: int | None = None):
+    """The part of the saved state at path `prefix` (e.g. ".agent"), shaped like `like`, of
+    `step` (default: the latest). Read by path, so the rest of the state may have another
+    structure (e.g. written before a learner field was added): evaluation needs only this part."""
+    step = self.latest() if step is None else step
+    meta = self.meta(step)
+    where = self.directory / str(step)
+    leaves, treedef = jax.tree.flatten(like)
+    wanted = [prefix + jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(like)[0]]
+    missing = [w for w in wanted if w not in meta["paths"]]
+    if missing:
+      raise CheckpointError(f"{where} holds no {', '.join(missing)}: written by an incompatible version")
+    try:
+      cpu = jax.sharding.SingleDeviceSharding(jax.devices("cpu")[0])
+      saved = ocp.StandardCheckpointHandler().metadata(where / "state")
+      abstract = {k: jax.ShapeDtypeStruct(m.shape, m.dtype, sharding=cpu) for k, m in saved.items()}
+      got = self._mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract))).state
+    except Exception as e:  # noqa: BLE001
+      raise CheckpointError(f"{where}: state unreadable (corrupt or truncated): {type(e).__name__}") from None
+    out = []
+    for w, x in zip(wanted, leaves):
+      v = got.get(f"{meta['paths'].index(w):04d}") if x.size else x
+      if v is None or v.shape != x.shape:
+        raise CheckpointError(f"{where}: {w} has shape {None if v is None else v.shape}, expected {x.shape}")
+      out.append(v)
+    return jax.tree.unflatten(treedef, out), meta
+
+  def restore(self, like, run: dict | None = None, step: int | None = None):
     """(tree shaped like `like`, metadata) of `step` (default: the latest). Refuses a
     checkpoint of another run (`run` differs from the saved fingerprint) or other versions."""
     step = self.latest() if step is None else step
@@ -103,7 +130,7 @@ class Checkpoints:
       for k in sorted(set(saved) | set(given)):
         if saved.get(k) != given.get(k):
           raise CheckpointError(f"{where} belongs to another run: '{k}' differs from this run's config")
-    if strict_versions and meta["versions"] != versions():
+    if meta["versions"] != versions():
       diff = [f"{p} {meta['versions'].get(p)} (now {v})" for p, v in versions().items() if meta["versions"].get(p) != v]
       raise CheckpointError(f"{where} was written with other versions: {', '.join(diff)}")
     arrays, paths = _flat(like)

@@ -98,7 +98,7 @@ class Events(NamedTuple):
   touchdown: jax.Array  # bool: the swing foot landed; `step_length` is valid
   step_length: jax.Array
   vpcom_speed: jax.Array  # ẋ′ of the stride that just ended (valid with stride_start)
-  vpcom_passed: jax.Array  # bool: that stride's COM did pass its stance ankle
+  crossed: jax.Array  # bool: the COM passes this stride's stance ankle now (ẋ′ = obs.speed)
 
 
 def paper_state(gs: GaitState):
@@ -193,7 +193,7 @@ def step(action: str, g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos
                       com_passed=gs.com_passed | passing, vpcom_speed=vpcom)
   gs_now = jax.tree.map(lambda a, b: jnp.where(stride_start, a, b), begun, going)
   events = Events(stride_start=stride_start, obs=obs, touchdown=touchdown, step_length=step_length,
-                  vpcom_speed=vpcom, vpcom_passed=gs.com_passed | passing)
+                  vpcom_speed=vpcom, crossed=passing | (stride_start & begun.com_passed))
 
   # -- torques ---------------------------------------------------------------------------
   tau = _torques(g, gains, task, gs_now, qpos, qvel, legs, legs_d, hip_rel)

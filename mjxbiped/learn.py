@@ -33,7 +33,7 @@ class Implementation:
   bounds: tuple[float, float, float]  # V_l, V_u, Z_l
   r_fail: float
   gamma: float
-  myopic: bool  # eq. 7 reward (−K_r |ẋ′ − ẋ_d|) instead of eq. 3 (0)
+  myopic: bool  # eq. 7 reward (−K_r |ẋ′ − ẋ_d|, γ 0) instead of eq. 3 (0)
   k_r: float = 0.0
 
 
@@ -103,18 +103,28 @@ class Config:
       raise ValueError("actions: the action set must be non-empty and strictly increasing")
     if not 0 <= impl.gamma < 1:
       raise ValueError(f"gamma must lie in [0, 1), got {impl.gamma}")
+    if impl.myopic and impl.gamma != 0:
+      raise ValueError(f"a myopic implementation (eq. 7) has gamma 0, got {impl.gamma}")
     if self.stride_log < 0:
       raise ValueError(f"stride_log must be >= 0, got {self.stride_log}")
     self.spec()
     return self
 
 
+class Pending(NamedTuple):
+  """An action awaiting its reward."""
+
+  x: jax.Array  # (3,) the stride state it was taken at
+  a: jax.Array  # its index
+  on: jax.Array  # bool: set (and not yet rewarded)
+
+
 class Learner(NamedTuple):
   sim: rollout.Sim  # the current trial
   agent: agent.AgentState
   key: jax.Array
-  prev_x: jax.Array  # stride state at which the pending action was taken
-  prev_a: jax.Array  # the pending action (index)
+  pending: Pending  # the action of the current stride
+  waiting: Pending  # myopic only: the previous stride's action, until its ẋ′ is known
   trial: jax.Array  # number of the current trial, from 1
   done: jax.Array  # bool: target reached or trial limit used up
   trials_to_target: jax.Array  # the first trial that reached the target; 0 if none
@@ -126,6 +136,38 @@ class Learner(NamedTuple):
 
 def stride_state(obs: ctl.StrideObs) -> jax.Array:
   return jnp.stack([obs.speed, obs.x_ha, obs.step])
+
+
+def _where(c, a: Pending, b: Pending) -> Pending:
+  return jax.tree.map(lambda u, v: jnp.where(c, u, v), a, b)
+
+
+def credit(impl: Implementation, hp: agent.Hyper, ev: ctl.Events, fell, q_new, new: Pending,
+           pending: Pending, waiting: Pending, desired_speed):
+  """Which actions this physics step rewards, and the pending actions after it.
+
+  Delayed reward (eq. 3): a stride start rewards the pending action with 0 + γ max Q(x′, ·).
+  Myopic reward (eq. 7): ẋ′ must show the action's effect ("after each swing leg control has
+  been executed", paper §VI.C), so an action is rewarded when the COM passes the ankle of the
+  foot it placed, in the next stride (the current stride's ẋ′ is over the ankle the previous
+  action placed); if the COM never passes it, with that stride's last hip speed. On failure
+  every action still pending gets R_f. `new` is the action taken if a stride starts now.
+
+  Returns ([(action, TD target, apply)], pending, waiting).
+  """
+  start = ev.stride_start
+  fail = jnp.float32(hp.r_fail)
+  if not impl.myopic:
+    rewarded = (pending, agent.target(hp, jnp.float32(0.0), q_new, False), start & pending.on)
+    pending = _where(start, new, pending)
+    updates = [rewarded, (pending, fail, fell & pending.on)]
+    return updates, pending._replace(on=pending.on & ~fell), waiting
+  r = lambda v: jnp.where(fell, fail, -impl.k_r * jnp.abs(v - desired_speed))
+  never_passed = (waiting, r(ev.vpcom_speed), start & waiting.on)
+  waiting, pending = _where(start, pending, waiting), _where(start, new, pending)
+  measured = ev.crossed | fell
+  updates = [never_passed, (waiting, r(ev.obs.speed), measured & waiting.on), (pending, fail, fell & pending.on)]
+  return updates, pending._replace(on=pending.on & ~fell), waiting._replace(on=waiting.on & ~measured)
 
 
 def make(cfg: Config):
@@ -141,8 +183,9 @@ def make(cfg: Config):
     k_agent, key = jax.random.split(key)
     sim = rollout.init(model, g, task)
     nan = jnp.float32(jnp.nan)
+    none = Pending(jnp.zeros(3, jnp.float32), jnp.int32(0), jnp.bool_(False))
     return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.random_offsets), key=key,
-                   prev_x=jnp.zeros(3, jnp.float32), prev_a=jnp.int32(0), trial=jnp.int32(1),
+                   pending=none, waiting=none, trial=jnp.int32(1),
                    done=jnp.bool_(False), trials_to_target=jnp.int32(0),
                    curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,
                    log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0))
@@ -161,15 +204,12 @@ def make(cfg: Config):
                                      None, ln.sim, restart_diverged=False)  # failed trials restart below
     live = ~ln.done
 
-    # A new stride: reward the pending action with r + γ max Q(x′), make the new one pending.
-    first = ln.sim.gait.fresh  # the trial's first stride has no pending action
-    reward = -impl.k_r * jnp.abs(ev.vpcom_speed - task.desired_speed) if impl.myopic else jnp.float32(0.0)
-    tgt = agent.target(hp, reward, q_new, False)
-    ag, _ = agent.learn(spec, ln.agent, hp, ln.prev_x, ln.prev_a, tgt, live & ev.stride_start & ~first)
-    prev_x = jnp.where(ev.stride_start, x_new, ln.prev_x)
-    prev_a = jnp.where(ev.stride_start, a_new, ln.prev_a)
-    # Failure (checked every physics step): the pending action led to it.
-    ag, _ = agent.learn(spec, ag, hp, prev_x, prev_a, hp.r_fail, live & fell)
+    # Failure is checked at every physics step; a stride start makes the new action pending.
+    updates, pending, waiting = credit(impl, hp, ev, fell, q_new, Pending(x_new, a_new, jnp.bool_(True)),
+                                       ln.pending, ln.waiting, task.desired_speed)
+    ag = ln.agent
+    for p, tgt, apply in updates:
+      ag, _ = agent.learn(spec, ag, hp, p.x, p.a, tgt, live & apply)
 
     walked = sim.metrics.walked
     reached = live & ~fell & (walked >= jnp.round(cfg.target_s / dt).astype(jnp.int32))
@@ -187,7 +227,7 @@ def make(cfg: Config):
     # Every failure (a non-finite state included) restarts from the standing start; a learner
     # that is done walks on, frozen.
     sim = rollout.restart(model, sim, fell)
-    return Learner(sim=sim, agent=ag, key=key, prev_x=prev_x, prev_a=prev_a,
+    return Learner(sim=sim, agent=ag, key=key, pending=pending, waiting=waiting,
                    trial=ln.trial + (ended & ~done), done=done,
                    trials_to_target=jnp.where(reached, ln.trial, ln.trials_to_target),
                    curve=curve, last=last, log=log, log_n=log_n)

@@ -38,9 +38,9 @@ def load(directory, step: int | None = None) -> Saved:
     cfg.validate()
   except (KeyError, TypeError, ValueError) as e:
     raise checkpoint.CheckpointError(f"{ckpt.directory}: its run description is unreadable ({e})") from None
-  like = experiment.setup(cfg, who.padded(batch), base_seed)[5]
-  ln, meta = ckpt.restore(like, step=meta["step"], strict_versions=False)
-  agents = jax.tree.map(lambda x: np.asarray(x)[:len(who)], jax.device_get(ln.agent))
+  like = experiment.setup(cfg, who.padded(batch), base_seed)[5].agent
+  agents, meta = ckpt.restore_part(".agent", like, step=meta["step"])
+  agents = jax.tree.map(lambda x: np.asarray(x)[:len(who)], jax.device_get(agents))
   return Saved(cfg, who, agents, meta["step"], meta)
 
 

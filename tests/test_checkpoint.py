@@ -55,6 +55,29 @@ def test_round_trip(tmp_path):
   assert leaves_equal(got, ln) and not leaves_equal(fresh, ln)
 
 
+def test_agents_read_from_a_state_of_another_structure(tmp_path):
+  """Evaluation reads the CMACs by path: a checkpoint whose learner state has other fields (an
+  older version's) still gives its agents, while a resume of it is refused."""
+  from typing import Any, NamedTuple
+
+  class Older(NamedTuple):  # another learner layout around the same agent
+    sim: Any
+    agent: Any
+    prev_x: Any
+
+  *_, ln, _ = experiment.setup(CFG, WHO)
+  trained = ln.agent._replace(weights=ln.agent.weights + 1.5)
+  ckpt = checkpoint.Checkpoints(tmp_path / "c")
+  ckpt.save(3, Older(ln.sim, trained, ln.trial), dict(a=1))
+  fresh = experiment.setup(CFG, WHO)[5]
+  got, meta = ckpt.restore_part(".agent", fresh.agent)
+  assert meta["step"] == 3 and leaves_equal(got, trained) and not leaves_equal(fresh.agent, trained)
+  with pytest.raises(checkpoint.CheckpointError, match="another structure"):
+    ckpt.restore(fresh)
+  with pytest.raises(checkpoint.CheckpointError, match="holds no .pending"):
+    ckpt.restore_part(".pending", fresh.pending)
+
+
 def test_keeps_the_last_few(uninterrupted):
   ln, info, ckpt = uninterrupted
   assert info["chunks"] in ckpt.steps() and len(ckpt.steps()) <= 3

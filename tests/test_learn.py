@@ -245,6 +245,7 @@ def test_config_refused(change, needle):
     (dict(actions=(0.0, 0.1, 0.1)), "increasing"),
     (dict(gamma=1.0), "gamma"),
     (dict(gamma=-0.1), "gamma"),
+    (dict(myopic=True, k_r=0.5), "myopic"),  # s1's gamma 0.9 with eq. 7's reward
 ])
 def test_implementation_refused(monkeypatch, no_compile, change, needle):
   bad = dataclasses.replace(learn.IMPLEMENTATIONS["s1"], **change)
@@ -308,3 +309,64 @@ def test_ankle_gain_is_swept():
   _, who, swept, _ = train.resolve(train.parse_args(["--preset", "s1", "--ankle-gain", "20,160", "--num-seeds", "2"]))
   assert swept["ankle_gain"] == [20.0, 160.0]
   assert [c.ankle_gain for c in who.conditions] == [20.0, 160.0] and len(who) == 4
+
+
+# --- credit assignment: which action each reward reaches, on scripted event sequences --------
+
+HP = agent.Hyper(alpha=jnp.float32(1.0), gamma=jnp.float32(0.9), epsilon=jnp.float32(0.0), r_fail=jnp.float32(-1.0))
+
+
+def _ev(start=False, crossed=False, speed=0.7, vpcom=0.7):
+  f = jnp.float32
+  return learn.ctl.Events(stride_start=jnp.bool_(start), obs=learn.ctl.StrideObs(f(speed), f(0.1), f(0.2)),
+                          touchdown=jnp.bool_(False), step_length=f(0.0), vpcom_speed=f(vpcom),
+                          crossed=jnp.bool_(crossed))
+
+
+def _replay(impl, script, q_max=0.0):
+  """Feeds `credit` one physics step per (events, fell) item, action k taken at the k-th stride
+  start; returns the applied updates as (step, action, target)."""
+  none = learn.Pending(jnp.zeros(3), jnp.int32(-1), jnp.bool_(False))
+  pending = waiting = none
+  applied, taken = [], 0
+  for i, (ev, fell) in enumerate(script):
+    new = learn.Pending(jnp.full(3, float(taken)), jnp.int32(taken), jnp.bool_(True))
+    taken += bool(ev.stride_start)
+    ups, pending, waiting = learn.credit(impl, HP, ev, jnp.bool_(fell), jnp.full(3, q_max, jnp.float32),
+                                         new, pending, waiting, jnp.float32(0.7))
+    for p, tgt, apply in ups:
+      if apply:
+        assert float(p.x[0]) == int(p.a)  # the state the action was taken at travels with it
+        applied.append((i, int(p.a), round(float(tgt), 4)))
+  return applied
+
+
+def test_myopic_reward_reaches_the_action_whose_foot_the_com_passes():
+  """Eq. 7: an action is rewarded with ẋ′ over the ankle of the foot it placed (next stride);
+  the crossing in its own stride belongs to the previous action."""
+  s3 = learn.IMPLEMENTATIONS["s3"]
+  script = [
+      (_ev(start=True), False),              # 0: trial's first stride: action 0
+      (_ev(crossed=True, speed=0.5), False),  # 1: COM over the standing foot: nobody's
+      (_ev(start=True), False),              # 2: action 1; action 0 waits
+      (_ev(crossed=True, speed=0.9), False),  # 3: COM over action 0's foot: −0.5·0.2
+      (_ev(start=True), False),              # 4: action 2; action 1 waits
+      (_ev(start=True, vpcom=0.4), False),   # 5: action 1's foot never passed: last speed, −0.15
+      (_ev(start=True, crossed=True, speed=1.0, vpcom=0.6), False),  # 6: action 4; action 2's
+      # stride never passed either (last speed, −0.05), action 3's foot is passed at once (−0.15)
+      (_ev(start=True), False),              # 7: action 5; action 4 waits
+      (_ev(), True),                         # 8: fall: the waiting 4 and the pending 5 get R_f
+      (_ev(start=True), False),              # 9: next trial's first stride: action 6, nothing owed
+      (_ev(), True),                         # 10: fall before any crossing: action 6 only
+  ]
+  assert _replay(s3, script) == [(3, 0, -0.1), (5, 1, -0.15), (6, 2, -0.05), (6, 3, -0.15),
+                                 (8, 4, -1.0), (8, 5, -1.0), (10, 6, -1.0)]
+
+
+def test_delayed_reward_at_the_next_stride_start():
+  """Eq. 3: the next stride start rewards the pending action with γ max Q(x′); a fall charges
+  the pending action only; crossings play no part."""
+  s1 = learn.IMPLEMENTATIONS["s1"]
+  script = [(_ev(start=True), False), (_ev(crossed=True), False), (_ev(start=True), False),
+            (_ev(), True), (_ev(start=True), False), (_ev(start=True), True)]
+  assert _replay(s1, script, q_max=-0.5) == [(2, 0, -0.45), (3, 1, -1.0), (5, 2, -0.45), (5, 3, -1.0)]
