@@ -123,7 +123,7 @@ def resolve(args):
                      max_trials=base.max_trials if opt["max_trials"] is None else opt["max_trials"],
                      alpha=base.alpha if opt["alpha"] is None else opt["alpha"],
                      epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"]).validate()
-  ns = argparse.Namespace(**{n: str(opt[n]) for n in LEARN_SWEPT})
+  ns = argparse.Namespace(**{n: str(opt[n]) for n in LEARN_SWEPT if opt[n] is not None})
   conditions, swept = cli.instances_from_args(ns)
   who = experiment.Learners.grid(conditions, 1 if opt["num_seeds"] is None else opt["num_seeds"], args.first_seed)
   if not 0 <= args.log_learner < len(who):

@@ -25,17 +25,17 @@ SWEPT = {
     "initial_speed": (float, "0.4", "hip speed of the standing start, m/s"),
     "desired_speed": (float, "0.7", "desired walking speed, m/s"),
     "ankle_control": (sweep.on_off, "on", "on: stance-ankle speed control (eq. 4-6); off: limp ankle"),
-    "ankle_gain": (float, "20", "B_a of eq. 4, stance-ankle torque per m/s of speed error (N s)"),
+    "ankle_gain": (float, None, "B_a of eq. 4, stance-ankle torque per m/s of speed error (N s)"),
 }
 
 
 def add_swept_args(ap: argparse.ArgumentParser, names):
   """The swept options `names`, parsed to None when not given (a preset or SWEPT's default
-  fills them in later)."""
+  fills them in later; a default of None leaves the value to the robot's configuration)."""
   for name in names:
     _, default, help_ = SWEPT[name]
     ap.add_argument("--" + name.replace("_", "-"), dest=name, default=None,
-                    help=f"{help_} [swept; default {default}]")
+                    help=f"{help_} [swept; default {'the robot' + chr(39) + 's' if default is None else default}]")
 
 
 def param_label(action: str) -> str:
@@ -44,7 +44,7 @@ def param_label(action: str) -> str:
 
 
 def swept_values(args, names=None) -> dict[str, list]:
-  names = names or [n for n in SWEPT if hasattr(args, n)]
+  names = names or [n for n in SWEPT if getattr(args, n, None) is not None]
   return {n: sweep.parse_values(n.replace("_", "-"), getattr(args, n), SWEPT[n][0]) for n in names}
 
 

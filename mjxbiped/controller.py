@@ -47,14 +47,18 @@ class Gains(NamedTuple):
   cancel_swing_hip: float  # 1: stance hip cancels the swing hip's reaction on the body
 
 
+# B_a (the paper gives none): 640 N s for both robots, where the clip of eq. 5–6 takes over at
+# a speed error of 0.01 m/s (SF) / 0.03 m/s (M2). SPEC's probe value, 20, clips only at
+# 0.33 / 0.92 m/s; raising it made every learning row faster and let S1 learn T_s 0.5 at all
+# (results/learning/ankle_gain_exploration.json). The walking core was tuned under 20.
 GAINS = {
     "spring_flamingo": Gains(
         k_z=2000.0, b_z=200.0, k_pitch=300.0, b_pitch=30.0, k_swing=600.0, b_swing=20.0,
-        lift=0.04, t_lift=0.1, v_descend=1.0, handover=0.03, b_ankle=20.0, k_toe=0.5, k_heel=0.5,
+        lift=0.04, t_lift=0.1, v_descend=1.0, handover=0.03, b_ankle=640.0, k_toe=0.5, k_heel=0.5,
         k_foot=50.0, b_foot=1.0, cancel_swing_hip=1.0),
     "m2": Gains(
         k_z=2655.0, b_z=476.0, k_pitch=1019.0, b_pitch=56.0, k_swing=2302.0, b_swing=154.0,
-        lift=0.043, t_lift=0.1, v_descend=1.15, handover=0.023, b_ankle=20.0, k_toe=0.5, k_heel=0.5,
+        lift=0.043, t_lift=0.1, v_descend=1.15, handover=0.023, b_ankle=640.0, k_toe=0.5, k_heel=0.5,
         k_foot=50.0, b_foot=1.0, cancel_swing_hip=1.0),
 }
 

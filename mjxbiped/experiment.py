@@ -23,6 +23,9 @@ from mjxbiped import checkpoint, learn, rollout, sharding, walk
 
 SWEPT_FIELDS = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
                 "desired_speed", "ankle_control", "ankle_gain")
+# Fields a saved run's conditions may lack, with the value those runs used: B_a was 20 N s for
+# both robots before it became an option (session 4).
+OLD_DEFAULTS = dict(ankle_gain=20.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,7 +66,8 @@ def fingerprint(cfg: learn.Config, who: Learners, base_seed: int, chunk_steps: i
 def from_fingerprint(run: dict) -> tuple[learn.Config, Learners, int, int]:
   """(config, learners, base seed, padded batch size) of a saved fingerprint."""
   return (learn.Config.from_dict(run["learn"]),
-          Learners(tuple(walk.Instance(**c) for c in run["conditions"]), tuple(run["cond"]), tuple(run["seeds"])),
+          Learners(tuple(walk.Instance(**{**OLD_DEFAULTS, **c}) for c in run["conditions"]), tuple(run["cond"]),
+                   tuple(run["seeds"])),
           run["base_seed"], run["batch"])
 
 
@@ -185,7 +189,10 @@ PRESETS = {
     "s2_sf": dict(implementation="s2", robot="spring_flamingo", step_length="0.3", num_seeds=64, max_trials=300,
                   **FINE_CMAC),
     "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=300, **FINE_CMAC),
-    "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100),
+    # S3: S2's layout with 9 actions (0.18 s of T_s) along the action axis, the fastest of the
+    # layouts and step sizes tried on seeds 0-7 (results/learning/s3_reward_exploration.json).
+    "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100,
+                  **{**FINE_CMAC, "action_tile": 9}),
     # S1 learned from scratch on every variant of a mass × length grid, both robots (issue 4).
     "robustness_grid": dict(implementation="s1", robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
                             length_scale="0.85:1.15:5", ankle_control="on", num_seeds=16, max_trials=100),

@@ -30,7 +30,11 @@ class Instance:
   initial_speed: float = 0.4
   desired_speed: float = 0.7
   ankle_control: bool = True
-  ankle_gain: float = 20.0  # B_a of eq. 4 (N s): the paper gives none; SPEC's probe used 20
+  ankle_gain: float | None = None  # B_a of eq. 4 (N s); None: the robot's (controller.GAINS)
+
+  def __post_init__(self):
+    if self.ankle_gain is None and self.robot in ctl.GAINS:
+      object.__setattr__(self, "ankle_gain", ctl.GAINS[self.robot].b_ankle)
 
   def gains(self) -> ctl.Gains:
     """The robot's controller gains with this instance's ankle gain."""
@@ -48,7 +52,7 @@ class Instance:
         raise ValueError(f"{name} must be positive, got {v}")
     if not math.isfinite(self.initial_speed) or not 0 <= self.initial_speed <= 1.3:
       raise ValueError(f"initial_speed must lie in [0, 1.3] m/s (inside the failure bounds), got {self.initial_speed}")
-    if not math.isfinite(self.ankle_gain) or self.ankle_gain < 0:
+    if not isinstance(self.ankle_gain, (int, float)) or not math.isfinite(self.ankle_gain) or self.ankle_gain < 0:
       raise ValueError(f"ankle_gain must be >= 0, got {self.ankle_gain}")
     return self
 

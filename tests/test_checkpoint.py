@@ -78,6 +78,14 @@ def test_agents_read_from_a_state_of_another_structure(tmp_path):
     ckpt.restore_part(".pending", fresh.pending)
 
 
+def test_committed_checkpoint_of_an_older_version_evaluates():
+  """results/learning/s1_cpu (session 2) predates the ankle-gain option and the learner's
+  pending fields: it loads with the B_a it ran with (20) and its trained CMACs."""
+  saved = replay.load(REPO / "results/learning/s1_cpu/checkpoints")
+  assert len(saved.who) == 64 and {c.ankle_gain for c in saved.who.conditions} == {20.0}
+  assert saved.agents.weights.shape[0] == 64 and np.abs(saved.agents.weights).max() > 0.1
+
+
 def test_keeps_the_last_few(uninterrupted):
   ln, info, ckpt = uninterrupted
   assert info["chunks"] in ckpt.steps() and len(ckpt.steps()) <= 3

@@ -51,10 +51,10 @@ def test_limp_ankle_is_a_different_controller():
 
 
 def test_ankle_gain_reaches_the_physics():
-  """--ankle-gain sets B_a per instance; its default is the gain every robot had before."""
+  """--ankle-gain sets B_a per instance; its default is the robot's configured gain."""
   insts = [walk.Instance(), walk.Instance(ankle_gain=160.0), walk.Instance(robot="m2")]
   _, _, gains, _, _ = walk.build_batch(insts)
-  np.testing.assert_array_equal(gains.b_ankle, [20.0, 160.0, 20.0])
+  np.testing.assert_array_equal(gains.b_ankle, [ctl.GAINS["spring_flamingo"].b_ankle, 160.0, ctl.GAINS["m2"].b_ankle])
   for inst, k in zip(insts, range(3)):
     assert inst.gains().b_ankle == gains.b_ankle[k]
     assert inst.gains()._replace(b_ankle=0.0) == ctl.GAINS[inst.robot]._replace(b_ankle=0.0)
