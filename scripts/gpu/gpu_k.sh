@@ -1,15 +1,15 @@
-# One GPU call: every learning row under session 5's defaults (B_a 640 N s for both robots; S3's
-# corrected reward timing and layout), all runs sharing the card, each capped at W s of wall.
+# One GPU call under session 5's defaults (B_a 640 N s): the 1024-learner s1_swing_sweep (256
+# seeds per swing time) alone on the card, timed with start-up and compile (SPEC §6: < 5 min);
+# then the robustness grid (800 learners), each capped at W s of wall.
 R=/tmp/runs; mkdir -p $R
-go() { n=$1; shift; python train.py "$@" --out $R/$n --chunk-seconds 10 --max-wall-seconds ${W:-450} > $R/$n.log 2>&1; }
 s=$(date +%s.%N)
-go s1_swing_sweep --preset s1_swing_sweep &
-go s1 --preset s1 &
-go s1_limp --preset s1_limp &
-go s2_both --preset s2_sf --robot spring_flamingo,m2 &
-go s3_m2 --preset s3_m2 &
-go robustness_grid --preset robustness_grid &
-wait
-echo "all: $(python -c "print(round($(date +%s.%N) - $s, 1))") s wall"
-for n in s1_swing_sweep s1 s1_limp s2_both s3_m2 robustness_grid; do echo "== $n"; grep -v -i warp $R/$n.log | grep -A6 "done in" | cut -c1-150; done
-tar czf ${OUT:-/tmp}/rows_k.tgz --exclude=checkpoints -C $R .
+python train.py --preset s1_swing_sweep --num-seeds 256 --out $R/s1_swing_sweep_1024 --chunk-seconds 10 \
+  --max-wall-seconds ${W:-300} > $R/s1_swing_sweep_1024.log 2>&1
+echo "sweep process: $(python -c "print(round($(date +%s.%N) - $s, 1))") s wall"
+grep -v -i warp $R/s1_swing_sweep_1024.log | grep -A6 "done in"
+python train.py --preset robustness_grid --out $R/robustness_grid --chunk-seconds 10 \
+  --max-wall-seconds ${W:-300} > $R/robustness_grid.log 2>&1
+grep -v -i warp $R/robustness_grid.log | grep "done in"
+tar czf ${OUT:-/tmp}/runs_k.tgz --exclude=checkpoints -C $R .
+timeout 150 python bench/throughput.py --batch 1024,4096 --steps 500 --repeats 2 \
+  --out ${OUT:-/tmp}/throughput_gpu.json > $R/bench.log 2>&1; grep -v -i warp $R/bench.log | tail -4
