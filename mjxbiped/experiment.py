@@ -183,9 +183,10 @@ PRESETS = {
     "s1_swing_sweep": dict(implementation="s1", robot="spring_flamingo", swing_time="0.2,0.3,0.4,0.5",
                            initial_speed="0", ankle_control="on", num_seeds=64, max_trials=150, **FINE_CMAC),
     # S2's layout: the best of those tried on 8 seeds (results/learning/s2_cmac_exploration.json).
-    # 300 trials: at 100, a quarter to a half of the SF learners are still censored, so the SF
-    # median sits at the limit and the two robots' medians cannot be compared (Fig. 8's claim);
-    # at 300 all 128 of results/learning/s2_both_300trials_cpu reached 100 s (medians 98, 90).
+    # 300 trials: at 100 and B_a 20, a quarter to a half of the SF learners were still censored,
+    # so the SF median sat at the limit and the two robots' medians could not be compared (Fig.
+    # 8's claim). At B_a 640 all 128 of results/learning/s2_both_cpu_ba640 reached 100 s within
+    # 145 trials (medians SF 74.5, M2 27).
     "s2_sf": dict(implementation="s2", robot="spring_flamingo", step_length="0.3", num_seeds=64, max_trials=300,
                   **FINE_CMAC),
     "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=300, **FINE_CMAC),

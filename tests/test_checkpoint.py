@@ -2,6 +2,7 @@
 after `kill -9` of train.py), evaluation of saved learners, and every bad input refused with
 a message instead of a traceback."""
 
+import dataclasses
 import json
 import os
 import pathlib
@@ -13,12 +14,13 @@ import sys
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import eval as eval_cli
 import train
-from mjxbiped import checkpoint, experiment, learn, replay, walk
+from mjxbiped import agent, checkpoint, experiment, learn, replay, walk
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 CFG = learn.Config(implementation="s1", max_trials=6, target_s=3.0)
@@ -175,15 +177,27 @@ def test_missing_folder_refused(tmp_path):
 # --- evaluation of saved learners ---------------------------------------------------------------
 
 
-def test_replay_walks_like_the_last_trial(uninterrupted, tmp_path):
-  """A learner that reached the target replays its greedy policy for the target's length."""
+def test_replay_is_the_training_loops_greedy_walk(uninterrupted):
+  """eval walks the saved CMACs as the training loop walks them with learning switched off:
+  the same time walked by every learner. (Reaching the target does not promise a replay of it:
+  the updates within that trial change the greedy policy after it.)"""
   ln, _, ckpt = uninterrupted
   saved = replay.load(ckpt.directory)
   assert saved.step == ckpt.latest() and saved.who == WHO and saved.cfg == CFG
-  reached = [k for k in range(len(WHO)) if ln.trials_to_target[k] > 0]
-  assert reached, "the fixture run should reach its 3-s target"
-  recs, _ = replay.evaluate(saved, reached, replay.instances(saved, reached, [{}]), CFG.target_s)
-  assert sum(not r["fell"] for r in recs) >= len(reached) - 1
+  assert all(ln.trials_to_target > 0), "the fixture run should reach its 3-s target"
+  everyone = list(range(len(WHO)))
+  recs, _ = replay.evaluate(saved, everyone, replay.instances(saved, everyone, [{}]), CFG.target_s)
+  # One trial of the training loop from the standing start with the saved agents, no updates.
+  model, g, gains, task, bounds, fresh, dt = experiment.setup(CFG, WHO)
+  frozen = fresh._replace(agent=jax.tree.map(jnp.asarray, saved.agents))
+  with pytest.MonkeyPatch.context() as mp:
+    mp.setattr(agent, "learn", lambda spec, state, *_: (state, jnp.float32(0.0)))
+    # batch_fns' cache bypassed: the patched program must not serve other tests.
+    _, advance = learn.batch_fns.__wrapped__(dataclasses.replace(CFG, max_trials=1),
+                                             int(round(CFG.target_s / dt)), donate=False)
+    walked = np.asarray(advance(model, g, gains, task, bounds, frozen).curve[:, 0])
+  np.testing.assert_allclose([r["walked_s"] for r in recs], walked, rtol=0, atol=1e-6)
+  assert any(not r["fell"] for r in recs), "no saved policy walks: the comparison says little"
 
 
 @pytest.mark.parametrize("items, needle", [

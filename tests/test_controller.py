@@ -130,7 +130,9 @@ def test_ankle_torque_bounds_and_limp(setup):
   policy = lambda obs: jnp.float32(0.1)
   mg = float(g.total_mass) * kin.G
   grav = float(kin.stance_gravity(g, jnp.float32(0.0), stand[3:6])[2])
-  for speed, expect in ((0.8, 20 * 0.1), (5.0, 0.5 * mg * float(g.toe)), (-5.0, -0.5 * mg * float(g.heel))):
+  linear = 0.25 * mg * float(g.toe) / float(gains.b_ankle)  # a speed error inside the clip
+  for speed, expect in ((0.7 + linear, float(gains.b_ankle) * linear), (5.0, 0.5 * mg * float(g.toe)),
+                        (-5.0, -0.5 * mg * float(g.heel))):
     _, tau, _ = ctl.step(ctl.FOOT_X, g, gains, _task(), gs, stand, qd.at[0].set(speed), policy, DT)
     _, tau_off, _ = ctl.step(ctl.FOOT_X, g, gains, _task(ankle_control=0.0), gs, stand, qd.at[0].set(speed), policy, DT)
     np.testing.assert_allclose(tau[2], expect + grav, rtol=1e-3)
