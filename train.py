@@ -25,8 +25,7 @@ import numpy as np
 
 from mjxbiped import checkpoint, cli, experiment, learn, plots, sharding, stats
 
-LEARN_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
-               "desired_speed", "ankle_control", "ankle_gain")
+LEARN_SWEPT = experiment.SWEPT_FIELDS
 
 
 # Options a resumed run may change; every other one is the saved run's.

@@ -35,7 +35,7 @@ def add_swept_args(ap: argparse.ArgumentParser, names):
   for name in names:
     _, default, help_ = SWEPT[name]
     ap.add_argument("--" + name.replace("_", "-"), dest=name, default=None,
-                    help=f"{help_} [swept; default {'the robot' + chr(39) + 's' if default is None else default}]")
+                    help=f"{help_} [swept; default {default or "the robot's"}]")
 
 
 def param_label(action: str) -> str:

@@ -73,7 +73,8 @@ def main():
       what="S1 hand-written policies (LIP foot placement, own first stride) per swing time, SF",
       command="python " + " ".join(sys.argv), initial_speed=args.initial_speed, duration_s=args.duration,
       device=str(jax.devices()[0].platform), batch=len(FIRST_XF) * len(A) * len(B) * len(TARGET),
-      versions={p: metadata.version(p) for p in ("jax", "jaxlib", "mujoco", "mujoco-mjx")}, grid=dict(first_xf=FIRST_XF, a=A, b=B, target_speed=TARGET),
+      versions={p: metadata.version(p) for p in ("jax", "jaxlib", "mujoco", "mujoco-mjx")},
+      grid=dict(first_xf=FIRST_XF, a=A, b=B, target_speed=TARGET),
       results=rows), indent=1))
 
 
