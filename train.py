@@ -30,7 +30,7 @@ LEARN_SWEPT = experiment.SWEPT_FIELDS
 
 # Options a resumed run may change; every other one is the saved run's.
 RESUME_FREE = ("out", "resume", "overwrite", "max_wall_seconds", "checkpoint_every", "keep_checkpoints",
-               "log_learner", "distributed", "coordinator", "num_processes", "process_id")
+               "log_learner", "distributed", "coordinator", "num_processes", "process_id", "min_batch")
 
 
 def parser(suppress: bool = False):
@@ -43,6 +43,9 @@ def parser(suppress: bool = False):
   ap.add_argument("--checkpoint-every", type=int, default=10, help="save a checkpoint every K chunks (0: at the end only)")
   ap.add_argument("--keep-checkpoints", type=int, default=3, help="checkpoints kept in DIR/checkpoints")
   ap.add_argument("--devices", type=int, default=None, help="shard the learners over the first N devices (default: all)")
+  ap.add_argument("--min-batch", type=int, default=None,
+                  help="once a quarter of the learners or fewer still run, shrink the batch to them, "
+                       "but not below this (default: 16 on CPU, 4096 on a GPU)")
   ap.add_argument("--distributed", action="store_true",
                   help="join a multi-host run (jax.distributed.initialize; see README)")
   ap.add_argument("--coordinator", default=None, help="with --distributed: host:port of process 0")
@@ -131,6 +134,8 @@ def resolve(args):
     raise ValueError(f"--chunk-seconds must be positive, got {args.chunk_seconds}")
   if args.checkpoint_every < 0 or args.keep_checkpoints < 1:
     raise ValueError("--checkpoint-every must be >= 0 and --keep-checkpoints >= 1")
+  if args.min_batch is not None and args.min_batch < 1:
+    raise ValueError(f"--min-batch must be at least 1, got {args.min_batch}")
   opt["out"] = opt["out"] or f"runs/{args.preset}"
   return cfg, who, swept, opt
 
@@ -201,7 +206,7 @@ def main(argv=None):
 
   try:
     ln, info = experiment.run(cfg, who, args.base_seed, args.chunk_seconds, progress, args.max_wall_seconds,
-                              ckpt, args.checkpoint_every, args.resume, args.devices)
+                              ckpt, args.checkpoint_every, args.resume, args.devices, args.min_batch)
   except (checkpoint.CheckpointError, ValueError) as e:
     sys.exit(f"train.py: error: {e}")
   if args.resume:

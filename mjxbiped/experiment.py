@@ -80,56 +80,97 @@ def setup(cfg: learn.Config, who: Learners, base_seed: int = 0):
   return model, g, gains, task, bounds, init(model, g, task, keys), dt
 
 
+def default_min_batch() -> int:
+  """The smallest batch worth shrinking to (bench/results/throughput_*.json): on CPU a step
+  costs 0.13 ms for 1 learner and 1.2 ms for 64; on an H100, 0.45 ms for 1024 and 0.64 ms for
+  4096, so below 4096 a smaller batch saves less than its new compile (≈ 15 s) costs."""
+  return 16 if jax.default_backend() == "cpu" else 4096
+
+
+def _rows(tree, rows):
+  """The learners `rows` of a batch (every array leaf's leading axis)."""
+  return jax.tree.map(lambda x: x[rows] if isinstance(x, jax.Array) else x, tree)
+
+
 def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 10.0,
         progress: Callable[[dict], None] | None = None, max_wall_s: float | None = None,
         checkpoints: checkpoint.Checkpoints | None = None, checkpoint_every: int = 0, resume: bool = False,
-        devices: int | None = None):
+        devices: int | None = None, min_batch: int | None = None):
   """Runs every learner to its target or trial limit (or until `max_wall_s` has passed, when
   `info["stopped_early"]` says so), sharded over all devices (or the first `devices`). With
   `checkpoints`, saves the batch every `checkpoint_every` chunks (0: only at the end) and at
   the end; `resume` continues from the latest checkpoint of the same run. Returns the final
-  `learn.Learner` batch (numpy, `len(who)` learners) and run statistics."""
+  `learn.Learner` batch (numpy, `len(who)` learners) and run statistics.
+
+  Once a quarter or less of the learners are still running, the batch shrinks to them (a
+  power of two, never below `min_batch`, by default `default_min_batch()`), so that done
+  learners stop costing steps; each new size compiles once. Learners never interact, so this
+  changes no result (tests check it bit for bit). Not with several processes.
+  """
   cfg.validate()
+  if min_batch is not None and min_batch < 1:
+    raise ValueError(f"min_batch must be at least 1, got {min_batch}")
   mesh = sharding.mesh(devices)
   batch = sharding.padded_size(len(who), mesh)
+  min_batch = default_min_batch() if min_batch is None else min_batch
+  shrink = jax.process_count() == 1
   *inputs, dt = setup(cfg, who.padded(batch), base_seed)
-  model, g, gains, task, bounds, ln = sharding.put(tuple(inputs), mesh)
+  full_inputs, ln = sharding.put(tuple(inputs[:5]), mesh), sharding.put(inputs[5], mesh)
+  args = full_inputs
   chunk = max(1, int(round(chunk_s / dt)))
   _, advance = learn.batch_fns(cfg, chunk)
   run_id = fingerprint(cfg, who, base_seed, chunk, batch)
-  chunks = 0
+  chunks, steps, sizes = 0, 0, []
   if resume:
     ln, meta = checkpoints.restore(ln, run_id)
     chunks = meta["step"]
   first = chunks
+  # While shrunk, `ln` holds the learners `rows` of the whole batch `full` (the first `real`
+  # of them distinct; the rest pad to the batch size), and `merged()` is the whole batch.
+  full, rows, real = None, None, 0
   t0 = time.perf_counter()
 
-  def counts(ln):
+  def merged(fields=None):
+    pick = (lambda l: l) if fields is None else (lambda l: tuple(getattr(l, f) for f in fields))
+    if rows is None:
+      return pick(ln)
+    return jax.tree.map(lambda a, b: a.at[rows[:real]].set(b[:real]), pick(full), pick(ln))
+
+  def counts():
     """Progress of the real learners (padding left out), fetched from every process."""
-    done, ttt, trial = (x[:len(who)] for x in sharding.gather((ln.done, ln.trials_to_target, ln.trial)))
+    done, ttt, trial = (x[:len(who)] for x in sharding.gather(merged(("done", "trials_to_target", "trial"))))
     return dict(sim_s=chunks * chunk * dt, wall_s=time.perf_counter() - t0, learners=len(who),
-                done=int(done.sum()), succeeded=int((ttt > 0).sum()), trials=int(trial.sum() - (~done).sum()))
+                done=int(done.sum()), succeeded=int((ttt > 0).sum()), trials=int(trial.sum() - (~done).sum())), done
 
   saved = chunks if resume else -1
-  info = counts(ln)
+  info, done = counts()
   while info["done"] < len(who):
     if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
       break
+    live = np.flatnonzero(~done)
+    size = sharding.padded_size(max(min_batch, 1 << int(len(live) - 1).bit_length()), mesh)
+    if shrink and size <= ln.done.shape[0] // 4:
+      full, real = merged(), len(live)
+      rows = np.concatenate([live, np.full(size - real, live[-1])])
+      args, ln = sharding.put(_rows(full_inputs, rows), mesh), sharding.put(_rows(full, rows), mesh)
+      sizes.append([chunks, size])
     t = time.perf_counter()
-    ln = advance(model, g, gains, task, bounds, ln)
+    ln = advance(*args, ln)
     chunks += 1
-    info = dict(counts(ln), steps_per_s=batch * chunk / (time.perf_counter() - t))
+    steps += chunk * ln.done.shape[0]
+    info, done = counts()
+    info["steps_per_s"] = ln.done.shape[0] * chunk / (time.perf_counter() - t)
     if checkpoints is not None and checkpoint_every and chunks % checkpoint_every == 0:
-      checkpoints.save(chunks, ln, run_id)
+      checkpoints.save(chunks, merged(), run_id)
       saved = chunks
     if progress:
       progress(info)
   if checkpoints is not None and saved != chunks:
-    checkpoints.save(chunks, ln, run_id)
-  info.update(counts(ln), chunks=chunks, total_physics_steps=(chunks - first) * chunk * batch, dt=dt,
-              first_chunk=first, devices=mesh.size, batch=batch)
+    checkpoints.save(chunks, merged(), run_id)
+  info.update(counts()[0], chunks=chunks, total_physics_steps=steps, dt=dt, first_chunk=first, devices=mesh.size,
+              batch=batch, shrunk=sizes)
   info["stopped_early"] = info["done"] < len(who)
-  return jax.tree.map(lambda x: x[:len(who)], sharding.gather(ln)), info
+  return jax.tree.map(lambda x: x[:len(who)], sharding.gather(merged())), info
 
 
 def summary(cfg: learn.Config, who: Learners, ln, dt: float) -> list[dict]:

@@ -284,6 +284,7 @@ def test_num_seeds_refused():
     (["--epsilon", "2"], "epsilon"),
     (["--log-learner", "99"], "log-learner"),
     (["--chunk-seconds", "0"], "chunk-seconds"),
+    (["--min-batch", "0"], "min-batch"),
 ])
 def test_train_refuses_bad_command_line(tmp_path, capsys, no_compile, argv, needle):
   out = tmp_path / "run"

@@ -1,0 +1,89 @@
+"""The batch shrinks to the learners still running (experiment.run's `min_batch`): nothing a
+learner learns or records changes, fewer physics steps are paid for, and a run cut off while
+shrunk resumes from its checkpoint to the same results."""
+
+import jax
+import numpy as np
+import pytest
+
+from mjxbiped import checkpoint, experiment, learn, walk
+
+CFG = learn.Config(implementation="s1", max_trials=10, target_s=3.0)
+# Three learners with ankle control reach 3 s within a few trials; the limp one runs longer, so
+# for a while it is the only one left: a quarter of the batch of 4, which shrinks to 1.
+WHO = experiment.Learners((walk.Instance(), walk.Instance(ankle_control=False)), cond=(0, 0, 0, 1),
+                          seeds=(0, 1, 2, 0))
+CHUNK_S = 1.0
+RESULTS = ("agent", "trial", "done", "trials_to_target", "curve", "last", "log", "log_n")
+
+
+def results(ln):
+  """What a learner learns and records (a done learner's simulation and key walk on, unused)."""
+  key = lambda x: jax.random.key_data(x) if jax.numpy.issubdtype(x.dtype, jax.dtypes.prng_key) else x
+  return {name: [np.asarray(key(x)) for x in jax.tree.leaves(getattr(ln, name))] for name in RESULTS}
+
+
+def assert_same(a, b):
+  ra, rb = results(a), results(b)
+  for name in RESULTS:
+    for x, y in zip(ra[name], rb[name]):
+      np.testing.assert_array_equal(x, y, err_msg=name)
+
+
+@pytest.fixture(scope="module")
+def whole():
+  return experiment.run(CFG, WHO, chunk_s=CHUNK_S, min_batch=len(WHO))
+
+
+@pytest.fixture(scope="module")
+def shrunk(tmp_path_factory):
+  ckpt = checkpoint.Checkpoints(tmp_path_factory.mktemp("shrunk") / "checkpoints")
+  return (*experiment.run(CFG, WHO, chunk_s=CHUNK_S, min_batch=1, checkpoints=ckpt, checkpoint_every=2), ckpt)
+
+
+def test_whole_batch_never_shrinks(whole):
+  ln, info = whole
+  assert info["shrunk"] == [] and info["total_physics_steps"] == info["chunks"] * round(CHUNK_S / info["dt"]) * len(WHO)
+
+
+def test_shrinking_changes_no_result(whole, shrunk):
+  (full, info), (ln, info_s, _) = whole, shrunk
+  assert info_s["shrunk"] and info_s["shrunk"][0][1] == 1, info_s["shrunk"]
+  assert info_s["chunks"] == info["chunks"]
+  assert info_s["total_physics_steps"] < info["total_physics_steps"]
+  assert ln.trial.shape == (len(WHO),)
+  assert_same(ln, full)
+  assert np.all(ln.trials_to_target[:3] > 0) and ln.done.all()
+  dt = info["dt"]
+  assert experiment.summary(CFG, WHO, ln, dt) == experiment.summary(CFG, WHO, full, dt)
+
+
+class Interrupt(Exception):
+  pass
+
+
+def test_resume_of_a_shrunk_run(shrunk, tmp_path):
+  """Checkpoints hold the whole batch: a run cut off while shrunk resumes to the same results."""
+  ln_s, info_s, _ = shrunk
+  at = info_s["shrunk"][0][0]
+  saved = at + 1 + (at + 1) % 2  # the first checkpoint (every 2 chunks) taken while shrunk
+  assert saved < info_s["chunks"], "the run ends too soon after shrinking to test a resume"
+  ckpt = checkpoint.Checkpoints(tmp_path / "checkpoints")
+  calls = []
+
+  def crash(i):
+    calls.append(i)
+    if len(calls) == saved + 1:  # one chunk past that checkpoint
+      raise Interrupt
+  with pytest.raises(Interrupt):
+    experiment.run(CFG, WHO, chunk_s=CHUNK_S, progress=crash, min_batch=1, checkpoints=ckpt, checkpoint_every=2)
+  assert ckpt.latest() == saved
+  ln, info = experiment.run(CFG, WHO, chunk_s=CHUNK_S, min_batch=1, checkpoints=ckpt, checkpoint_every=2,
+                            resume=True)
+  assert info["first_chunk"] == saved and info["chunks"] == info_s["chunks"]
+  assert_same(ln, ln_s)
+
+
+def test_min_batch_refused():
+  with pytest.raises(ValueError, match="min_batch"):
+    experiment.run(CFG, WHO, min_batch=0)
