@@ -30,7 +30,7 @@ LEARN_SWEPT = experiment.SWEPT_FIELDS
 
 # Options a resumed run may change; every other one is the saved run's.
 RESUME_FREE = ("out", "resume", "overwrite", "max_wall_seconds", "checkpoint_every", "keep_checkpoints",
-               "log_learner", "distributed", "coordinator", "num_processes", "process_id", "min_batch")
+               "log_learner", "distributed", "coordinator", "num_processes", "process_id")
 
 
 def parser(suppress: bool = False):

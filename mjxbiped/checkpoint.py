@@ -71,9 +71,11 @@ class Checkpoints:
       raise CheckpointError(f"no checkpoint in {self.directory}")
     return max(steps)
 
-  def save(self, step: int, tree, run: dict):
+  def save(self, step: int, tree, run: dict, extra: dict | None = None):
+    """Saves `tree` as `step` with the run's fingerprint `run` and `extra` metadata (JSON)."""
     arrays, paths = _flat(tree)
-    meta = dict(format=FORMAT, step=step, paths=paths, run=_normal(run), versions=versions())
+    meta = dict(format=FORMAT, step=step, paths=paths, run=_normal(run), versions=versions(),
+                extra=_normal(extra or {}))
     self._mgr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(arrays), meta=ocp.args.JsonSave(meta)),
                    force=True)
     self._mgr.wait_until_finished()

@@ -104,8 +104,12 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
 
   Once a quarter or less of the learners are still running, the batch shrinks to them (a
   power of two, never below `min_batch`, by default `default_min_batch()`), so that done
-  learners stop costing steps; each new size compiles once. Learners never interact, so this
-  changes no result (tests check it bit for bit). Not with several processes.
+  learners stop costing steps; each new size compiles once. Learners never interact, but XLA
+  on CPU computes a learner's floats differently in the last bits at another batch size
+  (e.g. 64 against 256), and a walker's chaos can grow that into other trials: a shrunk run
+  equals an unshrunk one in distribution, and itself bit for bit. Checkpoints hold the whole
+  batch and which learners the batch held, so a resume continues with the same batches. Not
+  with several processes.
   """
   cfg.validate()
   if min_batch is not None and min_batch < 1:
@@ -121,13 +125,21 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   _, advance = learn.batch_fns(cfg, chunk)
   run_id = fingerprint(cfg, who, base_seed, chunk, batch)
   chunks, steps, sizes = 0, 0, []
-  if resume:
-    ln, meta = checkpoints.restore(ln, run_id)
-    chunks = meta["step"]
-  first = chunks
   # While shrunk, `ln` holds the learners `rows` of the whole batch `full` (the first `real`
   # of them distinct; the rest pad to the batch size), and `merged()` is the whole batch.
   full, rows, real = None, None, 0
+
+  def take(rows_):
+    return sharding.put(_rows(full_inputs, rows_), mesh), sharding.put(_rows(full, rows_), mesh)
+
+  if resume:
+    ln, meta = checkpoints.restore(ln, run_id)
+    chunks = meta["step"]
+    if meta.get("extra", {}).get("rows") is not None:  # saved while shrunk: the same batch again
+      full, rows, real = ln, np.asarray(meta["extra"]["rows"]), meta["extra"]["real"]
+      args, ln = take(rows)
+      sizes.append([chunks, len(rows)])
+  first = chunks
   t0 = time.perf_counter()
 
   def merged(fields=None):
@@ -135,6 +147,9 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     if rows is None:
       return pick(ln)
     return jax.tree.map(lambda a, b: a.at[rows[:real]].set(b[:real]), pick(full), pick(ln))
+
+  def shrunk():
+    return dict(rows=None if rows is None else rows.tolist(), real=real)
 
   def counts():
     """Progress of the real learners (padding left out), fetched from every process."""
@@ -152,7 +167,7 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     if shrink and size <= ln.done.shape[0] // 4:
       full, real = merged(), len(live)
       rows = np.concatenate([live, np.full(size - real, live[-1])])
-      args, ln = sharding.put(_rows(full_inputs, rows), mesh), sharding.put(_rows(full, rows), mesh)
+      args, ln = take(rows)
       sizes.append([chunks, size])
     t = time.perf_counter()
     ln = advance(*args, ln)
@@ -161,12 +176,12 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     info, done = counts()
     info["steps_per_s"] = ln.done.shape[0] * chunk / (time.perf_counter() - t)
     if checkpoints is not None and checkpoint_every and chunks % checkpoint_every == 0:
-      checkpoints.save(chunks, merged(), run_id)
+      checkpoints.save(chunks, merged(), run_id, shrunk())
       saved = chunks
     if progress:
       progress(info)
   if checkpoints is not None and saved != chunks:
-    checkpoints.save(chunks, merged(), run_id)
+    checkpoints.save(chunks, merged(), run_id, shrunk())
   info.update(counts()[0], chunks=chunks, total_physics_steps=steps, dt=dt, first_chunk=first, devices=mesh.size,
               batch=batch, shrunk=sizes)
   info["stopped_early"] = info["done"] < len(who)

@@ -1,6 +1,6 @@
-"""The batch shrinks to the learners still running (experiment.run's `min_batch`): nothing a
-learner learns or records changes, fewer physics steps are paid for, and a run cut off while
-shrunk resumes from its checkpoint to the same results."""
+"""The batch shrinks to the learners still running (experiment.run's `min_batch`): fewer
+physics steps are paid for, the learners learn what they learn in the whole batch, and a run
+cut off while shrunk resumes from its checkpoint to the same results, bit for bit."""
 
 import jax
 import numpy as np
@@ -46,16 +46,23 @@ def test_whole_batch_never_shrinks(whole):
   assert info["shrunk"] == [] and info["total_physics_steps"] == info["chunks"] * round(CHUNK_S / info["dt"]) * len(WHO)
 
 
-def test_shrinking_changes_no_result(whole, shrunk):
+def test_shrinking_keeps_what_learners_learn(whole, shrunk):
+  """The shrunk run pays for fewer steps and its learners learn what they learn in the whole
+  batch: the same trials, curves and CMAC weights. A trial's float metrics may differ in the
+  last bits (XLA on CPU computes at another batch size slightly differently), hence rtol."""
   (full, info), (ln, info_s, _) = whole, shrunk
   assert info_s["shrunk"] and info_s["shrunk"][0][1] == 1, info_s["shrunk"]
   assert info_s["chunks"] == info["chunks"]
   assert info_s["total_physics_steps"] < info["total_physics_steps"]
   assert ln.trial.shape == (len(WHO),)
-  assert_same(ln, full)
+  a, b = results(ln), results(full)
+  for name in RESULTS:
+    for x, y in zip(a[name], b[name]):
+      if name == "last":
+        np.testing.assert_allclose(x, y, rtol=1e-5, err_msg=name)
+      else:
+        np.testing.assert_array_equal(x, y, err_msg=name)
   assert np.all(ln.trials_to_target[:3] > 0) and ln.done.all()
-  dt = info["dt"]
-  assert experiment.summary(CFG, WHO, ln, dt) == experiment.summary(CFG, WHO, full, dt)
 
 
 class Interrupt(Exception):
@@ -81,6 +88,10 @@ def test_resume_of_a_shrunk_run(shrunk, tmp_path):
   ln, info = experiment.run(CFG, WHO, chunk_s=CHUNK_S, min_batch=1, checkpoints=ckpt, checkpoint_every=2,
                             resume=True)
   assert info["first_chunk"] == saved and info["chunks"] == info_s["chunks"]
+  # It went on with the batch it was saved with (not one made afresh from the learners still
+  # running then), and shrank where the uninterrupted run did.
+  held = [size for at_, size in info_s["shrunk"] if at_ < saved][-1]
+  assert info["shrunk"] == [[saved, held]] + [e for e in info_s["shrunk"] if e[0] >= saved]
   assert_same(ln, ln_s)
 
 
