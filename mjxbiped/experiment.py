@@ -135,7 +135,7 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   if resume:
     ln, meta = checkpoints.restore(ln, run_id)
     chunks = meta["step"]
-    if meta.get("extra", {}).get("rows") is not None:  # saved while shrunk: the same batch again
+    if shrink and meta.get("extra", {}).get("rows") is not None:  # saved while shrunk: that batch again
       full, rows, real = ln, np.asarray(meta["extra"]["rows"]), meta["extra"]["real"]
       args, ln = take(rows)
       sizes.append([chunks, len(rows)])
