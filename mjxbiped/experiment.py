@@ -87,6 +87,11 @@ def default_min_batch() -> int:
   return 16 if jax.default_backend() == "cpu" else 4096
 
 
+def _pow2(n: int) -> int:
+  """The smallest power of two ≥ n (n ≥ 1)."""
+  return 1 << (n - 1).bit_length()
+
+
 def _rows(tree, rows):
   """The learners `rows` of a batch (every array leaf's leading axis)."""
   return jax.tree.map(lambda x: x[rows] if isinstance(x, jax.Array) else x, tree)
@@ -102,9 +107,10 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   the end; `resume` continues from the latest checkpoint of the same run. Returns the final
   `learn.Learner` batch (numpy, `len(who)` learners) and run statistics.
 
-  Once a quarter or less of the learners are still running, the batch shrinks to them (a
-  power of two, never below `min_batch`, by default `default_min_batch()`), so that done
-  learners stop costing steps; each new size compiles once. Learners never interact, but XLA
+  Before each chunk, the batch shrinks to the learners still running if that makes it a
+  quarter of its size or less: the power of two at or above their count, not below
+  `min_batch` (by default `default_min_batch()`, saved with the run), padded to the mesh; done
+  learners then stop costing steps, and each new size compiles once. Learners never interact, but XLA
   on CPU computes a learner's floats differently in the last bits at another batch size
   (e.g. 64 against 256), and a walker's chaos can grow that into other trials: a shrunk run
   equals an unshrunk one in distribution, and itself bit for bit. Checkpoints hold the whole
@@ -116,10 +122,11 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     raise ValueError(f"min_batch must be at least 1, got {min_batch}")
   mesh = sharding.mesh(devices)
   batch = sharding.padded_size(len(who), mesh)
-  min_batch = default_min_batch() if min_batch is None else min_batch
   shrink = jax.process_count() == 1
   *inputs, dt = setup(cfg, who.padded(batch), base_seed)
-  full_inputs, ln = sharding.put(tuple(inputs[:5]), mesh), sharding.put(inputs[5], mesh)
+  model, g, gains, task, bounds, ln = inputs
+  full_inputs = sharding.put((model, g, gains, task, bounds), mesh)
+  ln = sharding.put(ln, mesh)
   args = full_inputs
   chunk = max(1, int(round(chunk_s / dt)))
   _, advance = learn.batch_fns(cfg, chunk)
@@ -135,10 +142,20 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   if resume:
     ln, meta = checkpoints.restore(ln, run_id)
     chunks = meta["step"]
-    if shrink and meta.get("extra", {}).get("rows") is not None:  # saved while shrunk: that batch again
-      full, rows, real = ln, np.asarray(meta["extra"]["rows"]), meta["extra"]["real"]
+    kept = meta.get("extra", {})
+    if "min_batch" not in kept:  # written before shrinking existed: go on as it ran, unshrunk
+      shrink = False
+    elif min_batch not in (None, kept["min_batch"]):
+      raise ValueError(f"min_batch: the run was saved with {kept['min_batch']}, not {min_batch}")
+    else:
+      min_batch = kept["min_batch"]
+    if kept.get("rows") is not None:  # saved while shrunk: that batch again
+      if not shrink:
+        raise checkpoint.CheckpointError("a checkpoint saved while the batch was shrunk resumes in one process only")
+      full, rows, real = ln, np.asarray(kept["rows"]), kept["real"]
       args, ln = take(rows)
-      sizes.append([chunks, len(rows)])
+      sizes.append([chunks, len(rows), real])
+  min_batch = default_min_batch() if min_batch is None else min_batch
   first = chunks
   t0 = time.perf_counter()
 
@@ -148,8 +165,9 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
       return pick(ln)
     return jax.tree.map(lambda a, b: a.at[rows[:real]].set(b[:real]), pick(full), pick(ln))
 
-  def shrunk():
-    return dict(rows=None if rows is None else rows.tolist(), real=real)
+  def held():
+    """What a checkpoint records beside the whole batch: the shrinking floor and the batch held."""
+    return dict(min_batch=min_batch, rows=None if rows is None else rows.tolist(), real=real)
 
   def counts():
     """Progress of the real learners (padding left out), fetched from every process."""
@@ -163,12 +181,12 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
       break
     live = np.flatnonzero(~done)
-    size = sharding.padded_size(max(min_batch, 1 << int(len(live) - 1).bit_length()), mesh)
+    size = sharding.padded_size(max(min_batch, _pow2(len(live))), mesh)
     if shrink and size <= ln.done.shape[0] // 4:
       full, real = merged(), len(live)
       rows = np.concatenate([live, np.full(size - real, live[-1])])
       args, ln = take(rows)
-      sizes.append([chunks, size])
+      sizes.append([chunks, size, real])
     t = time.perf_counter()
     ln = advance(*args, ln)
     chunks += 1
@@ -176,14 +194,14 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     info, done = counts()
     info["steps_per_s"] = ln.done.shape[0] * chunk / (time.perf_counter() - t)
     if checkpoints is not None and checkpoint_every and chunks % checkpoint_every == 0:
-      checkpoints.save(chunks, merged(), run_id, shrunk())
+      checkpoints.save(chunks, merged(), run_id, held())
       saved = chunks
     if progress:
       progress(info)
   if checkpoints is not None and saved != chunks:
-    checkpoints.save(chunks, merged(), run_id, shrunk())
+    checkpoints.save(chunks, merged(), run_id, held())
   info.update(counts()[0], chunks=chunks, total_physics_steps=steps, dt=dt, first_chunk=first, devices=mesh.size,
-              batch=batch, shrunk=sizes)
+              batch=batch, shrunk=sizes)  # shrunk: [chunk, batch, learners running] per shrink
   info["stopped_early"] = info["done"] < len(who)
   return jax.tree.map(lambda x: x[:len(who)], sharding.gather(merged())), info
 

@@ -1,6 +1,6 @@
 """The batch shrinks to the learners still running (experiment.run's `min_batch`): fewer
-physics steps are paid for, the learners learn what they learn in the whole batch, and a run
-cut off while shrunk resumes from its checkpoint to the same results, bit for bit."""
+physics steps are paid for, the learners run the trials they run in the whole batch, and a
+run cut off while shrunk resumes from its checkpoint to the same results, bit for bit."""
 
 import jax
 import numpy as np
@@ -9,10 +9,10 @@ import pytest
 from mjxbiped import checkpoint, experiment, learn, walk
 
 CFG = learn.Config(implementation="s1", max_trials=10, target_s=3.0)
-# Three learners with ankle control reach 3 s within a few trials; the limp one runs longer, so
-# for a while it is the only one left: a quarter of the batch of 4, which shrinks to 1.
-WHO = experiment.Learners((walk.Instance(), walk.Instance(ankle_control=False)), cond=(0, 0, 0, 1),
-                          seeds=(0, 1, 2, 0))
+# Learners with ankle control reach 3 s within a few trials; limp ones run longer. With these
+# seeds the batch of 16 shrinks to the 4 learners still running, then to the last one.
+WHO = experiment.Learners((walk.Instance(), walk.Instance(ankle_control=False)), cond=(0,) * 13 + (1,) * 3,
+                          seeds=tuple(range(13)) + (0, 1, 2))
 CHUNK_S = 1.0
 RESULTS = ("agent", "trial", "done", "trials_to_target", "curve", "last", "log", "log_n")
 
@@ -47,22 +47,24 @@ def test_whole_batch_never_shrinks(whole):
 
 
 def test_shrinking_keeps_what_learners_learn(whole, shrunk):
-  """The shrunk run pays for fewer steps and its learners learn what they learn in the whole
-  batch: the same trials, curves and CMAC weights. A trial's float metrics may differ in the
-  last bits (XLA on CPU computes at another batch size slightly differently), hence rtol."""
+  """The shrunk run pays for fewer steps and its learners run the same trials, to the same
+  lengths, and learn the same CMACs. Floats (weights, a trial's metrics, logged speeds) may
+  differ in the last bits: XLA on CPU computes at another batch size slightly differently
+  (here up to 7e-9 in a weight), hence a tolerance for them and none for the counts."""
   (full, info), (ln, info_s, _) = whole, shrunk
-  assert info_s["shrunk"] and info_s["shrunk"][0][1] == 1, info_s["shrunk"]
+  # [chunk, batch, learners running]: the second shrink starts from a shrunk batch.
+  assert [e[1:] for e in info_s["shrunk"]] == [[4, 4], [1, 1]], info_s["shrunk"]
   assert info_s["chunks"] == info["chunks"]
   assert info_s["total_physics_steps"] < info["total_physics_steps"]
   assert ln.trial.shape == (len(WHO),)
   a, b = results(ln), results(full)
   for name in RESULTS:
     for x, y in zip(a[name], b[name]):
-      if name == "last":
-        np.testing.assert_allclose(x, y, rtol=1e-5, err_msg=name)
+      if np.issubdtype(x.dtype, np.floating) and name != "curve":
+        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-7, err_msg=name)
       else:
         np.testing.assert_array_equal(x, y, err_msg=name)
-  assert np.all(ln.trials_to_target[:3] > 0) and ln.done.all()
+  assert ln.done.all() and 0 < (ln.trials_to_target > 0).sum() < len(WHO)  # both ways of being done
 
 
 class Interrupt(Exception):
@@ -90,8 +92,8 @@ def test_resume_of_a_shrunk_run(shrunk, tmp_path):
   assert info["first_chunk"] == saved and info["chunks"] == info_s["chunks"]
   # It went on with the batch it was saved with (not one made afresh from the learners still
   # running then), and shrank where the uninterrupted run did.
-  held = [size for at_, size in info_s["shrunk"] if at_ < saved][-1]
-  assert info["shrunk"] == [[saved, held]] + [e for e in info_s["shrunk"] if e[0] >= saved]
+  held = [e for e in info_s["shrunk"] if e[0] < saved][-1]
+  assert info["shrunk"] == [[saved, *held[1:]]] + [e for e in info_s["shrunk"] if e[0] >= saved]
   assert_same(ln, ln_s)
 
 
