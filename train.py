@@ -44,7 +44,7 @@ def parser(suppress: bool = False):
   ap.add_argument("--keep-checkpoints", type=int, default=3, help="checkpoints kept in DIR/checkpoints")
   ap.add_argument("--devices", type=int, default=None, help="shard the learners over the first N devices (default: all)")
   ap.add_argument("--min-batch", type=int, default=None,
-                  help="once a quarter of the learners or fewer still run, shrink the batch to them, "
+                  help="shrink the batch to the learners still running when that quarters it or more, "
                        "but not below this (default: 16 on CPU, 4096 on a GPU)")
   ap.add_argument("--distributed", action="store_true",
                   help="join a multi-host run (jax.distributed.initialize; see README)")

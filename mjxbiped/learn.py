@@ -6,8 +6,9 @@ the target or its trial limit. Everything per physics step is written for one le
 vmapped over the batch; the host advances the batch in chunks of simulated time.
 
 Learners that are done keep stepping (a vmapped batch cannot drop members) but their agent,
-counters and curves are frozen; the host shrinks the batch to the learners still running once
-they are a quarter of it or fewer (`experiment.run`), and stops once every learner is done.
+counters and curves are frozen; the host shrinks the batch to the learners still running when
+that makes it a quarter of its size or less (`experiment.run`), and stops once every learner
+is done.
 """
 
 from __future__ import annotations
