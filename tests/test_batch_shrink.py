@@ -1,6 +1,12 @@
 """The batch shrinks to the learners still running (experiment.run's `min_batch`): fewer
-physics steps are paid for, the learners run the trials they run in the whole batch, and a
-run cut off while shrunk resumes from its checkpoint to the same results, bit for bit."""
+physics steps are paid for, the learners run the trials they run in the whole batch (on one
+device and on four), and a run cut off while shrunk resumes from its checkpoint to the same
+results, bit for bit."""
+
+import os
+import pathlib
+import subprocess
+import sys
 
 import jax
 import numpy as np
@@ -9,10 +15,12 @@ import pytest
 from mjxbiped import checkpoint, experiment, learn, walk
 
 CFG = learn.Config(implementation="s1", max_trials=10, target_s=3.0)
-# Learners with ankle control reach 3 s within a few trials; limp ones run longer. With these
-# seeds the batch of 16 shrinks to the 4 learners still running, then to the last one.
+# Seeds picked from their run times (sum of trial lengths, 1-s chunks): 11 learners are done
+# by chunk 10, two limp ones during chunk 12, the last three during chunks 15, 16 and 17. So
+# the batch of 16 shrinks to 4 for the 3 still running (one row of padding) after chunk 12,
+# then to 1 after chunk 16; on 4 devices only the first shrink happens.
 WHO = experiment.Learners((walk.Instance(), walk.Instance(ankle_control=False)), cond=(0,) * 13 + (1,) * 3,
-                          seeds=tuple(range(13)) + (0, 1, 2))
+                          seeds=(0, 1, 2, 3, 4, 6, 9, 10, 11, 12, 13, 7, 15) + (3, 4, 6))
 CHUNK_S = 1.0
 RESULTS = ("agent", "trial", "done", "trials_to_target", "curve", "last", "log", "log_n")
 
@@ -28,6 +36,17 @@ def assert_same(a, b):
   for name in RESULTS:
     for x, y in zip(ra[name], rb[name]):
       np.testing.assert_array_equal(x, y, err_msg=name)
+
+
+def assert_close(a, b):
+  """Counts equal, floats to rtol 1e-5: XLA on CPU computes at another batch size slightly
+  differently (here up to 1.5e-8 in a weight)."""
+  for name in a:
+    for x, y in zip(a[name], b[name]):
+      if np.issubdtype(x.dtype, np.floating) and name != "curve":
+        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-7, err_msg=name)
+      else:
+        np.testing.assert_array_equal(x, y, err_msg=name)
 
 
 @pytest.fixture(scope="module")
@@ -48,22 +67,16 @@ def test_whole_batch_never_shrinks(whole):
 
 def test_shrinking_keeps_what_learners_learn(whole, shrunk):
   """The shrunk run pays for fewer steps and its learners run the same trials, to the same
-  lengths, and learn the same CMACs. Floats (weights, a trial's metrics, logged speeds) may
-  differ in the last bits: XLA on CPU computes at another batch size slightly differently
-  (here up to 7e-9 in a weight), hence a tolerance for them and none for the counts."""
+  lengths, and learn the same CMACs (floats to a tolerance: `assert_close`), with a row of
+  padding (a copy of the last learner running) in the batch."""
   (full, info), (ln, info_s, _) = whole, shrunk
-  # [chunk, batch, learners running]: the second shrink starts from a shrunk batch.
-  assert [e[1:] for e in info_s["shrunk"]] == [[4, 4], [1, 1]], info_s["shrunk"]
+  # [chunk, batch, learners running]: the first shrink pads 3 to 4; the second starts from a
+  # shrunk batch.
+  assert info_s["shrunk"] == [[12, 4, 3], [16, 1, 1]], info_s["shrunk"]
   assert info_s["chunks"] == info["chunks"]
-  assert info_s["total_physics_steps"] < info["total_physics_steps"]
+  assert info_s["total_physics_steps"] == (12 * 16 + 4 * 4 + 1 * 1) * round(CHUNK_S / info["dt"])
   assert ln.trial.shape == (len(WHO),)
-  a, b = results(ln), results(full)
-  for name in RESULTS:
-    for x, y in zip(a[name], b[name]):
-      if np.issubdtype(x.dtype, np.floating) and name != "curve":
-        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-7, err_msg=name)
-      else:
-        np.testing.assert_array_equal(x, y, err_msg=name)
+  assert_close(results(ln), results(full))
   assert ln.done.all() and 0 < (ln.trials_to_target > 0).sum() < len(WHO)  # both ways of being done
 
 
@@ -100,3 +113,31 @@ def test_resume_of_a_shrunk_run(shrunk, tmp_path):
 def test_min_batch_refused():
   with pytest.raises(ValueError, match="min_batch"):
     experiment.run(CFG, WHO, min_batch=0)
+
+
+# Runs in a fresh process: the device count is fixed when JAX starts its backend.
+FOUR = r"""
+import sys
+import numpy as np
+import test_batch_shrink as t
+from mjxbiped import experiment
+ln, info = experiment.run(t.CFG, t.WHO, chunk_s=t.CHUNK_S, min_batch=1, devices=4)
+r = t.results(ln)
+np.savez(sys.argv[1], shrunk=np.asarray(info["shrunk"]), devices=info["devices"],
+         **{f"{n}.{i}": x for n in r for i, x in enumerate(r[n])})
+"""
+
+
+def test_shrinking_on_four_devices(whole, tmp_path):
+  """Sharded over 4 (CPU) devices the batch shrinks to a multiple of 4: the 3 learners
+  running after chunk 12 take one row per device, one of them padding."""
+  env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+  here = pathlib.Path(__file__).parent
+  r = subprocess.run([sys.executable, "-c", FOUR, str(tmp_path / "four.npz")], capture_output=True, text=True,
+                     env={**env, "PYTHONPATH": os.pathsep.join([str(here), env.get("PYTHONPATH", "")])},
+                     cwd=here.parent)
+  assert r.returncode == 0, r.stderr[-3000:]
+  four = np.load(tmp_path / "four.npz")
+  assert int(four["devices"]) == 4 and four["shrunk"].tolist() == [[12, 4, 3]]
+  full = results(whole[0])
+  assert_close({n: [four[f"{n}.{i}"] for i in range(len(full[n]))] for n in full}, full)
