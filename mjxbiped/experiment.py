@@ -82,8 +82,9 @@ def setup(cfg: learn.Config, who: Learners, base_seed: int = 0):
 
 def default_min_batch() -> int:
   """The smallest batch worth shrinking to (bench/results/throughput_*.json): on CPU a step
-  costs 0.13 ms for 1 learner and 1.2 ms for 64; on an H100, 0.45 ms for 1024 and 0.64 ms for
-  4096, so below 4096 a smaller batch saves less than its new compile (≈ 15 s) costs."""
+  costs 0.13 ms for 1 learner and 1.2 ms for 64; on an H100, 0.36 ms for 64, 0.45 ms for 1024
+  and 0.64 ms for 4096, so below 4096 a smaller batch saves less than its new compile (15–25 s)
+  costs (measured on the 1024 sweep: bench/results/swing_sweep_1024_h100_session7_minbatch64.json)."""
   return 16 if jax.default_backend() == "cpu" else 4096
 
 
