@@ -1,7 +1,8 @@
 # Session 7: does recording the scan's while loop (and its conditionals) as a CUDA graph cut
 # the per-step latency that bounds the 1024-learner sweep? Throughput of raw and learn at
 # batch 1024 with XLA's defaults and with WHILE/CONDITIONAL command buffers; if the second is
-# at least 10 % faster on learn, the whole 1024 sweep with it (timed with start-up).
+# at least 10 % faster on learn, the whole 1024 sweep with it (timed with start-up). Its first
+# half ran on an H200 (bench/results/command_buffers_h200.json): 5 % slower, so no sweep.
 R=/tmp/runs; rm -rf $R; mkdir -p $R
 CB="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CONDITIONAL,WHILE"
 python bench/throughput.py --batch 1024 --kinds raw,learn --steps 500 --repeats 3 --out $OUT/tp_default.json \
