@@ -1,7 +1,7 @@
 # Session 6: the 1024-learner s1_swing_sweep (256 seeds per swing time) alone on the card, timed
 # with start-up and compile (SPEC §6: < 5 min), with the options in $OPTS; then, if $BENCH is
 # set, throughput at batch $BATCHES (default 1k, 4k, 16k).
-R=/tmp/runs; mkdir -p $R
+R=/tmp/runs; rm -rf $R; mkdir -p $R  # scratch: a warm machine keeps the last call's runs
 s=$(date +%s.%N)
 python train.py --preset s1_swing_sweep --num-seeds 256 --out $R/s1_swing_sweep_1024 --chunk-seconds 10 \
   --max-wall-seconds ${W:-300} $OPTS > $R/s1_swing_sweep_1024.log 2>&1
