@@ -125,9 +125,8 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   batch = sharding.padded_size(len(who), mesh)
   shrink = jax.process_count() == 1
   *inputs, dt = setup(cfg, who.padded(batch), base_seed)
-  model, g, gains, task, bounds, ln = inputs
-  full_inputs = sharding.put((model, g, gains, task, bounds), mesh)
-  ln = sharding.put(ln, mesh)
+  *batched, ln = inputs  # model, geometry, gains, task, bounds; the learners
+  full_inputs, ln = sharding.put(tuple(batched), mesh), sharding.put(ln, mesh)
   args = full_inputs
   chunk = max(1, int(round(chunk_s / dt)))
   _, advance = learn.batch_fns(cfg, chunk)
