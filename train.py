@@ -61,6 +61,9 @@ def parser(suppress: bool = False):
   ap.add_argument("--action-tile", type=int, default=None, help="CMAC tile width along the action, in actions")
   ap.add_argument("--alpha", type=float, default=None, help="CMAC step size")
   ap.add_argument("--epsilon", type=float, default=None, help="ε-greedy exploration (0: greedy)")
+  ap.add_argument("--offsets", default=None,
+                  help="CMAC tiling offsets the seed draws: random (each tiling its own) or lattice "
+                       "(Albus's regular displacements, the whole lattice shifted)")
   ap.add_argument("--chunk-seconds", type=float, default=10.0, help="simulated seconds between progress reports")
   ap.add_argument("--max-wall-seconds", type=float, default=None,
                   help="stop after this much wall time; learners not done then count as not reached")
@@ -124,7 +127,8 @@ def resolve(args):
   cfg = learn.Config(implementation=opt["implementation"] or "s1", cmac=layout,
                      max_trials=base.max_trials if opt["max_trials"] is None else opt["max_trials"],
                      alpha=base.alpha if opt["alpha"] is None else opt["alpha"],
-                     epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"]).validate()
+                     epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"],
+                     offsets=opt["offsets"] or base.offsets).validate()
   ns = argparse.Namespace(**{n: str(opt[n]) for n in LEARN_SWEPT if opt[n] is not None})
   conditions, swept = cli.instances_from_args(ns)
   who = experiment.Learners.grid(conditions, 1 if opt["num_seeds"] is None else opt["num_seeds"], args.first_seed)
@@ -196,7 +200,7 @@ def main(argv=None):
     experiment.write_json(out / "config.json", dict(
         preset=args.preset, options=opt, learn=dataclasses.asdict(cfg), implementation=dataclasses.asdict(cfg.impl),
         conditions=[dataclasses.asdict(c) for c in who.conditions], seeds=sorted(set(who.seeds)),
-        seed_varies="CMAC tiling offsets, from fold_in(key(base_seed), seed)",
+        seed_varies=f"CMAC tiling offsets ({cfg.offsets}), from fold_in(key(base_seed), seed)",
         device=f"{dev.platform} ({dev.device_kind})", versions=checkpoint.versions()))
 
   def progress(i):

@@ -37,9 +37,12 @@ def optimizer(spec: cmac.Spec, alpha) -> optax.GradientTransformation:
   return optax.sgd(alpha / spec.n_tilings)
 
 
-def init(spec: cmac.Spec, key, alpha, random_offsets: bool = True) -> AgentState:
-  """Zero weights; tiling offsets drawn from `key` (the seed's variation) or regular ones."""
-  offsets = cmac.random_offsets(key, spec) if random_offsets else cmac.regular_offsets(spec)
+OFFSETS = {"random": cmac.random_offsets, "lattice": cmac.lattice_offsets}
+
+
+def init(spec: cmac.Spec, key, alpha, offsets: str = "random") -> AgentState:
+  """Zero weights; tiling offsets drawn from `key` (the seed's variation) by `OFFSETS[offsets]`."""
+  offsets = OFFSETS[offsets](key, spec)
   opt_state = optimizer(spec, alpha).init(jnp.zeros(spec.n_tilings))
   return AgentState(jnp.zeros(spec.size, jnp.float32), opt_state, offsets)
 

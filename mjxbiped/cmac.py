@@ -84,6 +84,16 @@ def regular_offsets(spec: Spec) -> jax.Array:
   return jnp.asarray((np.arange(spec.n_tilings)[:, None] * k[None, :] / spec.n_tilings) % 1.0, jnp.float32)
 
 
+def lattice_offsets(key, spec: Spec) -> jax.Array:
+  """`regular_offsets` with the whole lattice shifted by one uniform draw from `key`, mod 1.
+
+  Every tiling keeps its place relative to the others, so any two inputs share the same
+  fraction of tiles wherever they lie (random offsets leave that to chance); the seed moves
+  only where the tile edges fall.
+  """
+  return (regular_offsets(spec) + jax.random.uniform(key, (1, len(spec.tiles) + 1))) % 1.0
+
+
 def indices(spec: Spec, offsets: jax.Array, x: jax.Array, action) -> jax.Array:
   """Active tile of each tiling for input `x` (inputs,) and action index: (n_tilings,) int32.
 

@@ -1,9 +1,9 @@
 """A learning experiment: conditions × seeds as one batch of learners, run to completion in
 chunks, with progress, and written to one directory.
 
-A seed varies the learner's CMAC tiling offsets (drawn from `fold_in(key(base_seed), seed)`),
-so the same seed number gets the same tilings in every condition: conditions are compared
-on paired seeds.
+A seed varies the learner's CMAC tiling offsets (drawn from `fold_in(key(base_seed), seed)`:
+the shift of the whole lattice, or with `offsets="random"` each tiling's own), so the same
+seed number gets the same tilings in every condition: conditions are compared on paired seeds.
 """
 
 from __future__ import annotations

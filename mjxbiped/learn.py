@@ -71,7 +71,9 @@ class Config:
   target_s: float = 100.0  # the learning target: this many seconds of walking in one trial
   alpha: float = 1.0
   epsilon: float = 0.0
-  random_offsets: bool = True  # the seed draws the tiling offsets
+  # How the seed draws the tiling offsets (agent.OFFSETS). Lattice: at T_s 0.5 the median fell
+  # from 64 to 54 trials over 256 seeds (results/learning/s1_swing_cmac_exploration.json).
+  offsets: str = "lattice"
   stride_log: int = 1024  # strides logged per learner (trial, time, action, ẋ⁺) for Fig. 6 ...
   stride_log_window: float = 20.0  # ... from the first seconds of each trial only
 
@@ -79,6 +81,11 @@ class Config:
   def from_dict(d: dict) -> "Config":
     """The inverse of `dataclasses.asdict` (e.g. of a saved config)."""
     layout = CmacLayout(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["cmac"].items()})
+    d = dict(d)
+    if "random_offsets" in d:  # saved before `offsets` existed, always with random offsets
+      if d.pop("random_offsets") is not True:
+        raise ValueError("config: random_offsets false (fixed regular offsets) is no longer supported")
+      d["offsets"] = "random"
     return Config(**{**d, "cmac": layout})
 
   @property
@@ -100,6 +107,8 @@ class Config:
       raise ValueError(f"alpha (step size) must be positive, got {self.alpha}")
     if not 0 <= self.epsilon <= 1:
       raise ValueError(f"epsilon must lie in [0, 1], got {self.epsilon}")
+    if self.offsets not in agent.OFFSETS:
+      raise ValueError(f"offsets: unknown {self.offsets!r}; known: {', '.join(agent.OFFSETS)}")
     impl = self.impl
     if not impl.actions or any(b <= a for a, b in zip(impl.actions, impl.actions[1:])):
       raise ValueError("actions: the action set must be non-empty and strictly increasing")
@@ -186,7 +195,7 @@ def make(cfg: Config):
     sim = rollout.init(model, g, task)
     nan = jnp.float32(jnp.nan)
     none = Pending(jnp.zeros(3, jnp.float32), jnp.int32(0), jnp.bool_(False))
-    return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.random_offsets), key=key,
+    return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.offsets), key=key,
                    pending=none, waiting=none, trial=jnp.int32(1),
                    done=jnp.bool_(False), trials_to_target=jnp.int32(0),
                    curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,

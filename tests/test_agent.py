@@ -202,11 +202,9 @@ def test_init():
   assert np.all((off_a >= 0) & (off_a < 1))
   assert not np.any(off_a == off_b)  # another key: other tilings (every entry differs)
   np.testing.assert_array_equal(off_a, np.asarray(a2.offsets))  # same key: the same tilings
-  # Regular offsets ignore the key.
-  r1 = agent.init(SPEC, jax.random.key(10), 0.5, random_offsets=False)
-  r2 = agent.init(SPEC, jax.random.key(11), 0.5, random_offsets=False)
-  np.testing.assert_array_equal(np.asarray(r1.offsets), np.asarray(cmac.regular_offsets(SPEC)))
-  np.testing.assert_array_equal(np.asarray(r1.offsets), np.asarray(r2.offsets))
+  # Lattice offsets: the key shifts the regular lattice.
+  r1 = agent.init(SPEC, jax.random.key(10), 0.5, offsets="lattice")
+  np.testing.assert_array_equal(np.asarray(r1.offsets), np.asarray(cmac.lattice_offsets(jax.random.key(10), SPEC)))
 
 
 def test_init_under_vmap_over_seeds():

@@ -14,7 +14,8 @@ import pytest
 
 from mjxbiped import checkpoint, experiment, learn, walk
 
-CFG = learn.Config(implementation="s1", max_trials=10, target_s=3.0)
+# Random offsets: WHO's seeds were picked under them (below).
+CFG = learn.Config(implementation="s1", max_trials=10, target_s=3.0, offsets="random")
 # Seeds picked from their run times (sum of trial lengths, 1-s chunks): 11 learners are done
 # by chunk 10, two limp ones during chunk 12, the last three during chunks 15, 16 and 17. So
 # the batch of 16 shrinks to 4 for the 3 still running (one row of padding) after chunk 12,

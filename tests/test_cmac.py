@@ -94,6 +94,8 @@ def offsets_of(kind, spec, seed=0):
     return cmac.regular_offsets(spec)
   if kind == "zero":
     return jnp.zeros((spec.n_tilings, len(spec.low) + 1), jnp.float32)
+  if kind == "lattice":
+    return cmac.lattice_offsets(jax.random.key(seed), spec)
   return cmac.random_offsets(jax.random.key(seed), spec)
 
 
@@ -117,11 +119,11 @@ def test_s1_layout_by_hand():
 
 
 @pytest.mark.parametrize("layout", list(LAYOUTS))
-@pytest.mark.parametrize("kind", ["random", "regular", "zero"])
+@pytest.mark.parametrize("kind", ["random", "lattice", "regular", "zero"])
 def test_indices_match_numpy(layout, kind):
   spec = spec_of(layout)
   rng = np.random.default_rng(zlib.crc32(f"{layout}/{kind}".encode()))
-  for seed in range(2 if kind == "random" else 1):
+  for seed in range(2 if kind in ("random", "lattice") else 1):
     offsets = offsets_of(kind, spec, seed)
     xs, actions = sample_inputs(spec, rng, 60)
     got = np.asarray(v_indices(spec, offsets, jnp.asarray(xs), jnp.asarray(actions)))
@@ -166,6 +168,18 @@ def test_random_offsets_in_unit_interval():
   assert off.shape == (16, 4) and np.all((off >= 0) & (off < 1))
 
 
+def test_lattice_offsets_are_the_regular_ones_shifted():
+  spec = spec_of("s1")
+  reg = np.asarray(cmac.regular_offsets(spec), np.float64)
+  a, b = (np.asarray(cmac.lattice_offsets(jax.random.key(k), spec), np.float64) for k in (0, 1))
+  assert a.shape == (16, 4) and np.all((a >= 0) & (a < 1))
+  for off in (a, b):
+    shift = off - reg  # one shift per input, the same for every tiling (mod 1)
+    np.testing.assert_allclose((shift - shift[0] + 0.5) % 1.0 - 0.5, 0.0, atol=1e-6)
+  assert not np.allclose(a, b)  # another seed, another shift
+  np.testing.assert_array_equal(a, np.asarray(cmac.lattice_offsets(jax.random.key(0), spec)))
+
+
 # --- generalisation ---------------------------------------------------------------------------
 
 
@@ -181,7 +195,7 @@ def interior_points(spec, rng, n, margin):
   return low + margin + rng.uniform(size=(n, len(low))) * (high - low - 2 * margin)
 
 
-@pytest.mark.parametrize("kind", ["random", "regular"])
+@pytest.mark.parametrize("kind", ["random", "lattice", "regular"])
 def test_nearby_states_share_tiles(kind):
   spec = spec_of("s1")
   width = np.asarray(spec.width)
@@ -211,7 +225,32 @@ def test_nearby_states_share_tiles(kind):
         np.testing.assert_allclose(shared_fraction(spec, offsets, xs, a, ys, a).mean(), 1 - f, atol=0.03)
 
 
-@pytest.mark.parametrize("kind", ["random", "regular"])
+def test_lattice_shares_tiles_evenly():
+  """With lattice offsets each input's 16 offsets are the 16 multiples of 1/16 (shifted), so a
+  move of f tile widths along one input keeps 16 − ⌈16 f⌉ or 16 − ⌊16 f⌋ tiles wherever the
+  point lies and whatever the seed. Random offsets leave the count to chance."""
+  spec = spec_of("s1")
+  width = np.asarray(spec.width)
+  rng = np.random.default_rng(8)
+  n, f = 400, 0.3  # 16 f = 4.8: 11 or 12 tiles kept
+  spread = {}
+  for kind in ("lattice", "random"):
+    kept = []
+    for seed in range(4):
+      offsets = offsets_of(kind, spec, seed)
+      for k in range(2):
+        xs = interior_points(spec, rng, n, margin=0.0)
+        xs[:, k] = spec.low[k] + rng.uniform(size=n) * (spec.high[k] - spec.low[k] - f * width[k])
+        ys = xs.copy()
+        ys[:, k] += f * width[k]
+        a = rng.integers(0, spec.n_actions, n)
+        kept.append(np.rint(16 * shared_fraction(spec, offsets, xs, a, ys, a)))
+    spread[kind] = set(np.concatenate(kept).astype(int).tolist())
+  assert spread["lattice"] == {11, 12}, spread
+  assert len(spread["random"]) > 3, spread
+
+
+@pytest.mark.parametrize("kind", ["random", "lattice", "regular"])
 def test_distant_states_share_nothing(kind):
   spec = spec_of("s1")
   width = np.asarray(spec.width)
@@ -233,7 +272,7 @@ def test_distant_states_share_nothing(kind):
       assert np.all(shared_fraction(spec, offsets, xs, a, ys, a) == 0.0)
 
 
-@pytest.mark.parametrize("kind", ["random", "regular"])
+@pytest.mark.parametrize("kind", ["random", "lattice", "regular"])
 def test_actions_generalise(kind):
   spec = spec_of("s1")  # 21 actions, action tile 14
   rng = np.random.default_rng(4)

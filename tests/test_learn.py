@@ -17,8 +17,10 @@ TARGET_S = 5.0
 CFG = learn.Config(implementation="s1", max_trials=12, target_s=TARGET_S)
 # Ankle control on (as the paper's S1) and a limp ankle, which learns more slowly: within 12
 # trials the first reaches 5 s and the second, on these seeds, uses up its trial limit, so
-# both ways of being done are exercised.
-WHO = experiment.Learners.grid([walk.Instance(), walk.Instance(ankle_control=False)], num_seeds=2)
+# both ways of being done are exercised (with the ankle on, seeds 0 and 2 reach 5 s at trial 6;
+# limp, seed 1 would reach it at trial 10).
+WHO = experiment.Learners((walk.Instance(), walk.Instance(ankle_control=False)), cond=(0, 0, 1, 1),
+                          seeds=(0, 2, 0, 2))
 ON = [k for k in range(len(WHO)) if WHO.cond[k] == 0]
 LIMP = [k for k in range(len(WHO)) if WHO.cond[k] == 1]
 CHUNK_S = 5.0
