@@ -24,7 +24,9 @@ from mjxbiped import agent, checkpoint, experiment, learn, replay, walk
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 CFG = learn.Config(implementation="s1", max_trials=6, target_s=3.0)
-WHO = experiment.Learners.grid([walk.Instance(), walk.Instance(mass_scale=1.1)], num_seeds=2)
+# Seeds that reach the 3-s target within 6 trials (at trials 6, 5, 4, 5), so that a replay has
+# a trained walk to repeat.
+WHO = experiment.Learners((walk.Instance(), walk.Instance(mass_scale=1.1)), cond=(0, 0, 1, 1), seeds=(0, 2, 0, 3))
 CHUNK_S = 1.0
 
 
