@@ -87,9 +87,10 @@ def regular_offsets(spec: Spec) -> jax.Array:
 def lattice_offsets(key, spec: Spec) -> jax.Array:
   """`regular_offsets` with the whole lattice shifted by one uniform draw from `key`, mod 1.
 
-  Every tiling keeps its place relative to the others, so any two inputs share the same
-  fraction of tiles wherever they lie (random offsets leave that to chance); the seed moves
-  only where the tile edges fall.
+  Every tiling keeps its place relative to the others: with n_tilings a power of two each
+  input's offsets are the n multiples of 1/n, so two inputs a given distance apart along one
+  input share the same number of tiles (±1) wherever they lie (random offsets leave that to
+  chance). The seed moves only where the tile edges fall.
   """
   return (regular_offsets(spec) + jax.random.uniform(key, (1, len(spec.tiles) + 1))) % 1.0
 
