@@ -40,7 +40,7 @@ def optimizer(spec: cmac.Spec, alpha) -> optax.GradientTransformation:
 OFFSETS = {"random": cmac.random_offsets, "lattice": cmac.lattice_offsets}
 
 
-def init(spec: cmac.Spec, key, alpha, offsets: str = "random") -> AgentState:
+def init(spec: cmac.Spec, key, alpha, offsets: str = "lattice") -> AgentState:
   """Zero weights; tiling offsets drawn from `key` (the seed's variation) by `OFFSETS[offsets]`."""
   offsets = OFFSETS[offsets](key, spec)
   opt_state = optimizer(spec, alpha).init(jnp.zeros(spec.n_tilings))

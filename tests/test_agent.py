@@ -202,9 +202,10 @@ def test_init():
   assert np.all((off_a >= 0) & (off_a < 1))
   assert not np.any(off_a == off_b)  # another key: other tilings (every entry differs)
   np.testing.assert_array_equal(off_a, np.asarray(a2.offsets))  # same key: the same tilings
-  # Lattice offsets: the key shifts the regular lattice.
-  r1 = agent.init(SPEC, jax.random.key(10), 0.5, offsets="lattice")
-  np.testing.assert_array_equal(np.asarray(r1.offsets), np.asarray(cmac.lattice_offsets(jax.random.key(10), SPEC)))
+  # By default the key shifts the regular lattice; "random" draws every tiling's offset.
+  np.testing.assert_array_equal(off_a, np.asarray(cmac.lattice_offsets(jax.random.key(10), SPEC)))
+  r = agent.init(SPEC, jax.random.key(10), 0.5, offsets="random")
+  np.testing.assert_array_equal(np.asarray(r.offsets), np.asarray(cmac.random_offsets(jax.random.key(10), SPEC)))
 
 
 def test_init_under_vmap_over_seeds():
