@@ -58,7 +58,8 @@ def parser(suppress: bool = False):
   ap.add_argument("--max-trials", type=int, default=None, help="trial limit per learner")
   ap.add_argument("--tilings", type=int, default=None, help="CMAC tilings")
   ap.add_argument("--tile-widths", default=None, help="CMAC tile widths of ẋ⁺, x_ha⁺, l_step⁺ (m/s, m, m)")
-  ap.add_argument("--action-tile", type=int, default=None, help="CMAC tile width along the action, in actions")
+  ap.add_argument("--action-tile", default=None,
+                  help="CMAC tile width along the action, in actions; a list (e.g. 6,21) cycles over the tilings")
   ap.add_argument("--alpha", type=float, default=None, help="CMAC step size")
   ap.add_argument("--epsilon", type=float, default=None, help="ε-greedy exploration (0: greedy)")
   ap.add_argument("--offsets", default=None,
@@ -123,7 +124,11 @@ def resolve(args):
   if opt["tilings"] is not None:
     layout = dataclasses.replace(layout, n_tilings=opt["tilings"])
   if opt["action_tile"] is not None:
-    layout = dataclasses.replace(layout, action_tile=opt["action_tile"])
+    try:
+      tiles = tuple(int(w) for w in str(opt["action_tile"]).split(","))
+    except ValueError:
+      raise ValueError(f"--action-tile: expected whole numbers, comma-separated, got {opt['action_tile']!r}") from None
+    layout = dataclasses.replace(layout, action_tile=tiles[0] if len(tiles) == 1 else tiles)
   cfg = learn.Config(implementation=opt["implementation"] or "s1", cmac=layout,
                      max_trials=base.max_trials if opt["max_trials"] is None else opt["max_trials"],
                      alpha=base.alpha if opt["alpha"] is None else opt["alpha"],

@@ -4,7 +4,11 @@ Dense index arithmetic, no hash table: each tiling covers the box with a grid of
 tile larger than the box in every dimension (room for its offset), so tiling t's tiles occupy
 the index range [t · tiles, (t + 1) · tiles). The action is one more tiled input, measured in
 action steps, with its own tile width: nearby actions share weights (SPEC §3: a separate
-table per action does not learn). Q(s, a) is the sum of the active tiles' weights.
+table per action does not learn). The action's tile width may differ between tilings (a cycle
+of widths: tiling t uses `action_tile[t % len]`), e.g. narrow tilings that tell actions apart
+beside wide ones that share one weight across the whole action set, so that what is learned of
+a state reaches every action there at once (different tilings with different tile shapes:
+Sutton & Barto 2018, §9.5.4). Q(s, a) is the sum of the active tiles' weights.
 
 The update is the TD step of Fig. 3 as a gradient step: `jax.grad` of ½δ² with respect to the
 gathered active weights (target under `stop_gradient`), turned into an update by an optax
@@ -29,7 +33,7 @@ class Spec(NamedTuple):
   high: tuple[float, ...]
   width: tuple[float, ...]  # tile width per input
   n_actions: int
-  action_tile: int  # tile width along the action, in actions
+  action_tile: tuple[int, ...]  # tile width along the action, in actions: tiling t's is [t % len]
   n_tilings: int
 
   @property
@@ -40,7 +44,12 @@ class Spec(NamedTuple):
   @property
   def shape(self) -> tuple[int, ...]:
     """Grid of one tiling: inputs' tiles + 1 each, then the action's."""
-    return tuple(n + 1 for n in self.tiles) + (-(-self.n_actions // self.action_tile) + 1,)
+    return tuple(n + 1 for n in self.tiles) + (-(-self.n_actions // min(self.action_tile)) + 1,)
+
+  @property
+  def action_widths(self) -> np.ndarray:
+    """(n_tilings,) float32: each tiling's tile width along the action."""
+    return np.asarray([self.action_tile[t % len(self.action_tile)] for t in range(self.n_tilings)], np.float32)
 
   @property
   def tiles_per_tiling(self) -> int:
@@ -52,9 +61,11 @@ class Spec(NamedTuple):
 
 
 def make_spec(low: Sequence[float], high: Sequence[float], width: Sequence[float], n_actions: int,
-              action_tile: int, n_tilings: int) -> Spec:
-  """Validated `Spec`; errors name the offending field."""
+              action_tile: int | Sequence[int], n_tilings: int) -> Spec:
+  """Validated `Spec`; errors name the offending field. `action_tile`: one width for every
+  tiling, or a cycle of widths over the tilings."""
   low, high, width = tuple(map(float, low)), tuple(map(float, high)), tuple(map(float, width))
+  action_tile = (action_tile,) if isinstance(action_tile, (int, np.integer)) else tuple(action_tile)
   if not (len(low) == len(high) == len(width)) or not low:
     raise ValueError(f"cmac: low, high and width need one entry per input, got {len(low)}, {len(high)}, {len(width)}")
   for i, (lo, hi, w) in enumerate(zip(low, high, width)):
@@ -66,11 +77,13 @@ def make_spec(low: Sequence[float], high: Sequence[float], width: Sequence[float
       raise ValueError(f"cmac: input {i}: tile width must be positive, got {w}")
   if n_actions < 1:
     raise ValueError(f"cmac: n_actions must be at least 1, got {n_actions}")
-  if not 1 <= action_tile:
-    raise ValueError(f"cmac: action_tile must be at least 1, got {action_tile}")
+  if not action_tile or not all(isinstance(w, (int, np.integer)) and w >= 1 for w in action_tile):
+    raise ValueError(f"cmac: action_tile must be one or more whole numbers >= 1, got {action_tile}")
   if n_tilings < 1:
     raise ValueError(f"cmac: n_tilings must be at least 1, got {n_tilings}")
-  return Spec(low, high, width, int(n_actions), int(action_tile), int(n_tilings))
+  if len(action_tile) > n_tilings:
+    raise ValueError(f"cmac: {len(action_tile)} action tile widths for {n_tilings} tilings")
+  return Spec(low, high, width, int(n_actions), tuple(map(int, action_tile)), int(n_tilings))
 
 
 def random_offsets(key, spec: Spec) -> jax.Array:
@@ -102,8 +115,9 @@ def indices(spec: Spec, offsets: jax.Array, x: jax.Array, action) -> jax.Array:
   """
   low, high, width = (jnp.asarray(v, jnp.float32) for v in (spec.low, spec.high, spec.width))
   scaled = (jnp.clip(x, low, high) - low) / width  # in tile units
-  coords = jnp.concatenate([scaled, jnp.atleast_1d(jnp.asarray(action, jnp.float32)) / spec.action_tile])
-  cells = jnp.floor(coords[None, :] + offsets).astype(jnp.int32)  # (n_tilings, inputs + 1)
+  a = jnp.asarray(action, jnp.float32) / spec.action_widths  # (n_tilings,)
+  coords = jnp.concatenate([jnp.broadcast_to(scaled, (spec.n_tilings, scaled.shape[0])), a[:, None]], axis=1)
+  cells = jnp.floor(coords + offsets).astype(jnp.int32)  # (n_tilings, inputs + 1)
   cells = jnp.clip(cells, 0, jnp.asarray(spec.shape) - 1)
   flat = jnp.ravel_multi_index(tuple(cells.T), spec.shape, mode="clip")
   return flat + jnp.arange(spec.n_tilings, dtype=jnp.int32) * spec.tiles_per_tiling
@@ -123,8 +137,8 @@ def q_values(spec: Spec, weights, offsets, x) -> jax.Array:
   """
   n_cells = spec.shape[-1]
   rows = weights[indices(spec, offsets, x, 0)[:, None] + jnp.arange(n_cells)]  # (n_tilings, n_cells)
-  a = jnp.arange(spec.n_actions, dtype=jnp.float32) / spec.action_tile
-  cells = jnp.clip(jnp.floor(a[None, :] + offsets[:, -1:]).astype(jnp.int32), 0, n_cells - 1)
+  a = jnp.arange(spec.n_actions, dtype=jnp.float32)[None, :] / spec.action_widths[:, None]
+  cells = jnp.clip(jnp.floor(a + offsets[:, -1:]).astype(jnp.int32), 0, n_cells - 1)
   return jnp.take_along_axis(rows, cells, axis=1).T.sum(axis=-1)
 
 

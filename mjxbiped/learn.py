@@ -57,7 +57,7 @@ class CmacLayout:
   low: tuple[float, float, float] = (-0.1, -0.1, 0.0)
   high: tuple[float, float, float] = (1.3, 0.3, 0.5)
   width: tuple[float, float, float] = (0.5, 0.1, 1.0)  # l_step⁺ effectively unused: one tile
-  action_tile: int = 14  # actions per tile along the action (of 21 for S1)
+  action_tile: int | tuple[int, ...] = 14  # actions per tile along the action (of 21 for S1); a tuple cycles over tilings
   n_tilings: int = 16
 
 

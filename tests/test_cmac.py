@@ -23,6 +23,10 @@ LAYOUTS = {
     "1d_one_tiling": dict(low=(0.0,), high=(1.0,), width=(0.3,), n_actions=4, action_tile=1, n_tilings=1),
     "2d_exact_fit": dict(low=(-1.0, 2.0), high=(1.0, 3.0), width=(0.5, 0.25), n_actions=9, action_tile=9,
                          n_tilings=32),
+    # Action tile widths cycling over the tilings (the swing-sweep preset's kind of layout).
+    "s1_mixed_actions": dict(S1, width=(0.25, 0.05, 1.0), action_tile=(6, 21), n_tilings=32),
+    "s2_three_widths": dict(low=(-0.1, -0.1, 0.0), high=(1.5, 0.3, 0.5), width=(0.25, 0.2, 0.5), n_actions=41,
+                            action_tile=(4, 9, 41), n_tilings=7),
 }
 
 
@@ -38,7 +42,7 @@ def np_grid_shape(spec):
   shape = []
   for lo, hi, w in zip(spec.low, spec.high, spec.width):
     shape.append(max(1, math.ceil((hi - lo) / w - 1e-9)) + 1)
-  shape.append(math.ceil(spec.n_actions / spec.action_tile) + 1)
+  shape.append(math.ceil(spec.n_actions / min(spec.action_tile)) + 1)
   return tuple(shape)
 
 
@@ -54,7 +58,8 @@ def np_indices(spec, offsets, x, a):
     for k, (lo, hi, w) in enumerate(zip(spec.low, spec.high, spec.width)):
       u = (np.clip(f(x[k]), f(lo), f(hi)) - f(lo)) / f(w)
       cell.append(int(np.floor(f(u) + offsets[t, k])))
-    cell.append(int(np.floor(f(f(a) / f(spec.action_tile)) + offsets[t, -1])))
+    width_a = spec.action_tile[t % len(spec.action_tile)]  # the widths cycle over the tilings
+    cell.append(int(np.floor(f(f(a) / f(width_a)) + offsets[t, -1])))
     cell = [min(max(c, 0), n - 1) for c, n in zip(cell, shape)]
     flat = 0
     for c, n in zip(cell, shape):  # C order: the last axis varies fastest
@@ -285,13 +290,35 @@ def test_actions_generalise(kind):
     # Neighbouring actions: 1/14 of a tile apart, most tilings share the tile.
     fracs.append(shared_fraction(spec, offsets, xs, a, xs, a + 1).mean())
     # Actions ≥ one action tile apart never share.
-    a = rng.integers(0, spec.n_actions - spec.action_tile, n)
-    b = np.minimum(a + rng.integers(spec.action_tile, spec.n_actions, n), spec.n_actions - 1)
-    assert np.all(b - a >= spec.action_tile)
+    (w,) = spec.action_tile
+    a = rng.integers(0, spec.n_actions - w, n)
+    b = np.minimum(a + rng.integers(w, spec.n_actions, n), spec.n_actions - 1)
+    assert np.all(b - a >= w)
     assert np.all(shared_fraction(spec, offsets, xs, a, xs, b) == 0.0)
   assert min(fracs) >= 0.8, fracs
   if kind == "random":
     np.testing.assert_allclose(np.mean(fracs), 1 - 1 / 14, atol=0.03)
+
+
+def test_action_widths_cycle_over_tilings():
+  """Action tiles 6 and 21 wide on alternate tilings: actions 6 or more apart share only wide
+  (odd) tilings, and under lattice offsets (the odd tilings' 16 offsets 1/16 apart) a distance
+  of d actions keeps 16 (1 − d/21) of them, ±1, wherever the pair lies."""
+  spec = spec_of("s1_mixed_actions")
+  np.testing.assert_array_equal(spec.action_widths, [6, 21] * 16)
+  rng = np.random.default_rng(12)
+  n = 200
+  for seed in range(3):
+    offsets = offsets_of("lattice", spec, seed)
+    xs = interior_points(spec, rng, n, margin=0.0)
+    for d in (6, 10, 15, 20):
+      a = rng.integers(0, spec.n_actions - d, n)
+      i = np.asarray(v_indices(spec, offsets, jnp.asarray(xs, jnp.float32), jnp.asarray(a)))
+      j = np.asarray(v_indices(spec, offsets, jnp.asarray(xs, jnp.float32), jnp.asarray(a + d)))
+      same = i == j
+      assert not same[:, 0::2].any()  # 6 wide: d ≥ 6 actions never share
+      kept = same[:, 1::2].sum(axis=1)
+      assert np.all(np.abs(kept - 16 * (1 - d / 21)) <= 1), (d, np.unique(kept))
 
 
 def test_separate_action_columns_with_action_tile_one():
@@ -405,6 +432,10 @@ def test_update_generalises_to_neighbours_only():
     (dict(width=(0.5, float("nan"), 1.0)), "width"),
     (dict(n_actions=0), "n_actions"),
     (dict(action_tile=0), "action_tile"),
+    (dict(action_tile=(6, 0)), "action_tile"),
+    (dict(action_tile=()), "action_tile"),
+    (dict(action_tile=(6, 2.5)), "action_tile"),
+    (dict(action_tile=(6,) * 17), "17 action tile widths for 16 tilings"),
     (dict(n_tilings=0), "n_tilings"),
     (dict(n_tilings=-3), "n_tilings"),
     (dict(width=(0.5, 0.1)), "one entry per input"),
@@ -425,7 +456,7 @@ def test_make_spec_refuses_infinite_bounds(change):
 
 def test_make_spec_accepts_s1():
   spec = cmac.make_spec(**S1)
-  assert spec == cmac.Spec((-0.1, -0.1, 0.0), (1.3, 0.3, 0.5), (0.5, 0.1, 1.0), 21, 14, 16)
+  assert spec == cmac.Spec((-0.1, -0.1, 0.0), (1.3, 0.3, 0.5), (0.5, 0.1, 1.0), 21, (14,), 16)
   hash(spec)  # static argument of jitted programs
 
 

@@ -3,6 +3,7 @@ bookkeeping of a batch of learners, and bad configurations refused before anythi
 
 import csv
 import dataclasses
+import json
 import re
 
 import jax
@@ -230,6 +231,7 @@ def no_compile(monkeypatch):
     (dict(offsets="grid"), "offsets"),
     (dict(cmac=learn.CmacLayout(n_tilings=0)), "n_tilings"),
     (dict(cmac=learn.CmacLayout(action_tile=0)), "action_tile"),
+    (dict(cmac=learn.CmacLayout(action_tile=(6, 0))), "action_tile"),
     (dict(cmac=learn.CmacLayout(width=(0.5, 0.0, 1.0))), "width"),
 ])
 def test_config_refused(change, needle):
@@ -278,6 +280,8 @@ def test_num_seeds_refused():
     (["--ankle-gain", "-5"], "ankle_gain"),
     (["--tilings", "0"], "tilings"),
     (["--action-tile", "0"], "action_tile"),
+    (["--action-tile", "6,0"], "action_tile"),
+    (["--action-tile", "6,x"], "action-tile"),
     (["--num-seeds", "0"], "num[-_]seeds"),
     (["--max-trials", "0"], "max[-_]trials"),
     (["--tile-widths", "1,2"], "tile-widths"),
@@ -375,3 +379,12 @@ def test_delayed_reward_at_the_next_stride_start():
   script = [(_ev(start=True), False), (_ev(crossed=True), False), (_ev(start=True), False),
             (_ev(), True), (_ev(start=True), False), (_ev(start=True), True)]
   assert _replay(s1, script, q_max=-0.5) == [(2, 0, -0.45), (3, 1, -1.0), (5, 2, -0.45), (5, 3, -1.0)]
+
+
+def test_config_round_trips_through_json():
+  """A saved config (dataclasses.asdict → JSON → from_dict) is the config, action tile cycle included."""
+  cfg = learn.Config(cmac=learn.CmacLayout(width=(0.25, 0.05, 1.0), action_tile=(6, 21), n_tilings=32),
+                     offsets="random", max_trials=90)
+  back = learn.Config.from_dict(json.loads(json.dumps(dataclasses.asdict(cfg))))
+  assert back == cfg and hash(back.spec()) == hash(cfg.spec())
+  assert back.spec().action_tile == (6, 21)
