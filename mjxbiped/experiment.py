@@ -243,7 +243,8 @@ def write_json(path: pathlib.Path, obj):
 # Finer tiles than S1's default layout, for the tasks where what walks is a narrow band of the
 # action in (ẋ⁺, x_ha⁺): S2's swing times, and S1's foot placement at long swing times (T_s 0.4
 # learned in 24/24 runs with it, against 3/8 with the default; s1_swing_cmac_exploration.json).
-FINE_CMAC = dict(tile_widths="0.25,0.05,1.0", action_tile=6, tilings=32)
+# Each preset sets its own action tile (below).
+FINE_CMAC = dict(tile_widths="0.25,0.05,1.0", tilings=32)
 
 # Named presets: the rows of SPEC §4, and a small default sweep for a 2-core CPU.
 # Each maps command-line option names to their values (swept options in the one syntax).
@@ -254,20 +255,26 @@ PRESETS = {
                num_seeds=64, max_trials=100),
     "s1_limp": dict(implementation="s1", robot="spring_flamingo", swing_time="0.3", ankle_control="off",
                     num_seeds=64, max_trials=100),
+    # 9 actions (0.09 m of x_f) per action tile: with weights at 0 and ties to the first action,
+    # a new state's failures walk x_f up by one tile each, 0 → 0.09 → 0.18 m, and 0.18–0.20 is
+    # what walks at T_s 0.5 (6 per tile took three failures to get there: median 54 against
+    # 38.5 trials, 90.6–93.8 % against 96.5 % within 90 over 256 seeds; s1_swing_cmac_exploration.json).
     "s1_swing_sweep": dict(implementation="s1", robot="spring_flamingo", swing_time="0.2,0.3,0.4,0.5",
-                           initial_speed="0", ankle_control="on", num_seeds=64, max_trials=150, **FINE_CMAC),
-    # S2's layout: the best of those tried on 8 seeds (results/learning/s2_cmac_exploration.json).
-    # 300 trials: at 100 and B_a 20, a quarter to a half of the SF learners were still censored,
-    # so the SF median sat at the limit and the two robots' medians could not be compared (Fig.
-    # 8's claim). At B_a 640 all 128 of results/learning/s2_both_cpu_ba640 reached 100 s within
-    # 145 trials (medians SF 74.5, M2 27).
+                           initial_speed="0", ankle_control="on", num_seeds=64, max_trials=150,
+                           **FINE_CMAC, action_tile=9),
+    # S2: action tiles 6 and 21 swing times wide on alternate tilings, so a failure also lowers
+    # the half of the action set around the failed swing time at that state (medians SF 42.5,
+    # M2 34 over 64 seeds each, H100, against 71 and 28 with 6 everywhere; 41 wide left 2 of 64
+    # SF learners repeating one failing trial; results/learning/s2_cmac_exploration.json).
+    # 300 trials: at 100 and B_a 20, a quarter to a half of the SF learners were still censored.
     "s2_sf": dict(implementation="s2", robot="spring_flamingo", step_length="0.3", num_seeds=64, max_trials=300,
-                  **FINE_CMAC),
-    "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=300, **FINE_CMAC),
-    # S3: S2's layout with 9 actions (0.18 s of T_s) along the action axis, the fastest of the
+                  **FINE_CMAC, action_tile="6,21"),
+    "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=300,
+                  **FINE_CMAC, action_tile="6,21"),
+    # S3: the fine layout with 9 actions (0.18 s of T_s) along the action axis, the fastest of the
     # layouts and step sizes tried on seeds 0-7 (results/learning/s3_reward_exploration.json).
     "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100,
-                  **{**FINE_CMAC, "action_tile": 9}),
+                  **FINE_CMAC, action_tile=9),
     # S1 learned from scratch on every variant of a mass × length grid, both robots (issue 4).
     "robustness_grid": dict(implementation="s1", robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
                             length_scale="0.85:1.15:5", ankle_control="on", num_seeds=16, max_trials=100),
