@@ -6,9 +6,9 @@ the index range [t · tiles, (t + 1) · tiles). The action is one more tiled inp
 action steps, with its own tile width: nearby actions share weights (SPEC §3: a separate
 table per action does not learn). The action's tile width may differ between tilings (a cycle
 of widths: tiling t uses `action_tile[t % len]`), e.g. narrow tilings that tell actions apart
-beside wide ones that share one weight across the whole action set, so that what is learned of
-a state reaches every action there at once (different tilings with different tile shapes:
-Sutton & Barto 2018, §9.5.4). Q(s, a) is the sum of the active tiles' weights.
+beside wide ones that share a weight across much of the action set, so that a failure lowers
+many actions of that state at once (different tilings with different tile shapes: Sutton &
+Barto 2018, §9.5.4). Q(s, a) is the sum of the active tiles' weights.
 
 The update is the TD step of Fig. 3 as a gradient step: `jax.grad` of ½δ² with respect to the
 gathered active weights (target under `stop_gradient`), turned into an update by an optax
