@@ -113,21 +113,21 @@ def resolve(args):
       opt[name] = cli.SWEPT[name][1]
   base = learn.Config()
   layout = base.cmac
-  if opt["tile_widths"] is not None:
+  def comma_list(name, cast, what):
     try:
-      widths = tuple(float(w) for w in str(opt["tile_widths"]).split(","))
+      return tuple(cast(w) for w in str(opt[name]).split(","))
     except ValueError:
-      raise ValueError(f"--tile-widths: expected 3 comma-separated numbers, got {opt['tile_widths']!r}") from None
+      raise ValueError(f"--{name.replace('_', '-')}: expected {what}, got {opt[name]!r}") from None
+
+  if opt["tile_widths"] is not None:
+    widths = comma_list("tile_widths", float, "3 comma-separated numbers")
     if len(widths) != 3:
       raise ValueError(f"--tile-widths: expected 3 comma-separated widths, got {opt['tile_widths']!r}")
     layout = dataclasses.replace(layout, width=widths)
   if opt["tilings"] is not None:
     layout = dataclasses.replace(layout, n_tilings=opt["tilings"])
   if opt["action_tile"] is not None:
-    try:
-      tiles = tuple(int(w) for w in str(opt["action_tile"]).split(","))
-    except ValueError:
-      raise ValueError(f"--action-tile: expected whole numbers, comma-separated, got {opt['action_tile']!r}") from None
+    tiles = comma_list("action_tile", int, "whole numbers, comma-separated")
     layout = dataclasses.replace(layout, action_tile=tiles[0] if len(tiles) == 1 else tiles)
   cfg = learn.Config(implementation=opt["implementation"] or "s1", cmac=layout,
                      max_trials=base.max_trials if opt["max_trials"] is None else opt["max_trials"],
