@@ -28,21 +28,23 @@ def default_solver(m: mujoco.MjModel) -> mujoco.MjModel:
   return m
 
 
-def walk_c(inst: Instance, duration: float, solver: str = "fast"):
+def walk_c(inst: Instance, duration: float, solver: str = "fast", timestep: float | None = None):
   """Walks one instance on C MuJoCo under the LIP heuristic.
 
   Args:
     solver: "fast" (the options of assets/scene.xml, as MJX uses them) or "default".
+    timestep: the physics time step (s); None: the scene's.
   Returns:
     (metrics dict as in walk.run_heuristic, wall seconds of the loop).
   """
   inst.validate()
+  robots.check_timestep(timestep)
+  if solver not in ("fast", "default"):
+    raise ValueError(f"solver must be 'fast' or 'default', got {solver!r}")
   p = robots.get_robot(inst.robot, inst.mass_scale, inst.length_scale)
-  m = robots.build_model(p)
+  m = robots.build_model(p, timestep)
   if solver == "default":
     default_solver(m)
-  elif solver != "fast":
-    raise ValueError(f"solver must be 'fast' or 'default', got {solver!r}")
   d = mujoco.MjData(m)
   g = robots.geometry(p)
   gains = jax.tree.map(jnp.float32, inst.gains())

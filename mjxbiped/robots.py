@@ -146,13 +146,33 @@ def geometry(p: RobotParams, xp=jnp) -> Geometry:
       hip_height=f32(p.desired_hip_height * s))
 
 
-def build_model(p: RobotParams) -> mujoco.MjModel:
-  """Compiles robot `p` into the scene: planar base (slide x, slide z, hinge pitch), two legs."""
+MAX_TIMESTEP = 0.01  # s; the largest physics time step `build_model` accepts.
+
+
+def check_timestep(timestep: float | None) -> float | None:
+  """`timestep` as a float (None stays None: the scene's); refuses anything but a finite
+  number in (0, MAX_TIMESTEP] s."""
+  if timestep is None:
+    return None
+  if (isinstance(timestep, bool) or not isinstance(timestep, numbers.Real) or not math.isfinite(timestep)
+      or not 0 < timestep <= MAX_TIMESTEP):
+    raise ValueError(f"timestep must be a finite number in (0, {MAX_TIMESTEP}] s, got {timestep!r}")
+  return float(timestep)
+
+
+def build_model(p: RobotParams, timestep: float | None = None) -> mujoco.MjModel:
+  """Compiles robot `p` into the scene: planar base (slide x, slide z, hinge pitch), two legs.
+
+  `timestep`: the physics time step (s); None keeps the scene's (assets/scene.xml).
+  """
+  timestep = check_timestep(timestep)
   g = geometry(p, xp=np)
   inertia_scale = p.mass_scale * p.length_scale**2
   spec = mujoco.MjSpec.from_file(str(SCENE))
   spec.modelname = f"{p.name}_m{p.mass_scale:g}_l{p.length_scale:g}"
   spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+  if timestep is not None:
+    spec.option.timestep = timestep
 
   def set_inertial(body, mass, inertia, ipos):
     body.mass = float(mass)

@@ -62,14 +62,16 @@ def _stack(trees):
   return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x, np.float32) for x in xs])), *trees)
 
 
-def build_batch(instances: Sequence[Instance]):
+def build_batch(instances: Sequence[Instance], timestep: float | None = None):
   """(model, geometry, gains, task, dt) with a leading batch axis, one entry per instance.
 
   Each distinct (robot, mass scale, length scale) is compiled once; instances gather from them.
   Gains are per instance (`Instance.gains`: the robot's, with the instance's ankle gain).
+  `timestep`: the physics time step (s) of the whole batch; None: the scene's.
   """
   if not instances:
     raise ValueError("no instances to run")
+  robots.check_timestep(timestep)
   for inst in instances:
     inst.validate()
   variants, index = {}, []
@@ -77,7 +79,7 @@ def build_batch(instances: Sequence[Instance]):
     key = (inst.robot, inst.mass_scale, inst.length_scale)
     if key not in variants:
       p = robots.get_robot(*key)
-      variants[key] = (len(variants), robots.build_model(p), robots.geometry(p, xp=np))
+      variants[key] = (len(variants), robots.build_model(p, timestep), robots.geometry(p, xp=np))
     index.append(variants[key][0])
   index = np.asarray(index)
   _, models, geoms = zip(*variants.values())
@@ -96,22 +98,26 @@ def bounds(n: int, values=rollout.S1_BOUNDS) -> rollout.Bounds:
   return rollout.Bounds(*(jnp.full((n,), v, jnp.float32) for v in values))
 
 
-def heuristic_inputs(instances: Sequence[Instance]):
-  """Arguments of `rollout.simulate`'s function for the LIP heuristic, and the time step."""
-  model, g, gains, task, dt = build_batch(instances)
+def heuristic_inputs(instances: Sequence[Instance], timestep: float | None = None):
+  """Arguments of `rollout.simulate`'s function for the LIP heuristic, and the time step
+  (`timestep` as in `build_batch`)."""
+  model, g, gains, task, dt = build_batch(instances, timestep)
   coeffs = jnp.asarray([policies.LIP_COEFFS[i.robot] for i in instances], jnp.float32)
   pp = jax.vmap(policies.lip_params)(g, gains, task, coeffs)
   return (model, g, gains, task, bounds(len(instances)), pp), dt
 
 
-def run_heuristic(instances: Sequence[Instance], duration: float, record_every: int = 10):
+def run_heuristic(instances: Sequence[Instance], duration: float, record_every: int = 10,
+                  timestep: float | None = None):
   """Walks every instance for `duration` s under the LIP foot-placement policy (S1 action).
+
+  `timestep`: the physics time step (s); None: the scene's.
 
   Returns (list of per-instance metric dicts, Record series with a leading batch axis).
   """
   if not math.isfinite(duration) or duration <= 0:
     raise ValueError(f"duration must be positive, got {duration}")
-  args, dt = heuristic_inputs(instances)
+  args, dt = heuristic_inputs(instances, timestep)
   n_steps = int(round(duration / dt))
   record_every = min(record_every, n_steps) if record_every else 0
   fn = rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n_steps, record_every)
