@@ -10,8 +10,10 @@ Swept options take a value `v`, a list `a,b,c` or a range `LO:HI:N`; several for
 Cartesian product, and every instance runs in one jitted call. With --checkpoint, the saved
 learners' greedy policies walk their own task on each variant (--robot, --mass-scale,
 --length-scale or --grid; default: their own robot). Writes DIR/metrics.json and
-metrics.csv (one record per instance), a stick diagram and time series of one instance,
-robustness tables and heatmaps for a mass × length grid, and with --video an MP4.
+metrics.csv (one record per instance), a stick diagram and time series of one instance
+(a note instead when it fell before its first recorded sample), robustness tables and
+heatmaps for a mass × length grid, and with --video an MP4. A variant that falls never stops
+the batch: its metrics are written like any other's.
 """
 
 from __future__ import annotations
@@ -57,18 +59,35 @@ EVAL_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "initial_spee
 VARIANT = ("robot", "mass_scale", "length_scale")  # what --checkpoint may vary; the task is the run's
 
 
-def plot_walk(one, inst, out, param_label, what):
-  """Stick diagram of the last seconds, time series of the start and of the whole walk."""
+PLOTS = ("stick_diagram.png", "time_series_start.png", "time_series.png")  # of the plotted instance
+
+
+def plot_walk(one, inst, out, param_label, what, k):
+  """Stick diagram of the last seconds walked (up to the end, or to the fall), time series of
+  the start and of the whole walk; returns the names of the files written. An instance that
+  fell before its first recorded sample leaves nothing to draw: a one-line note instead (and
+  no plots of an earlier run left in `out`)."""
   g = cli.geometry_of(inst)
-  end = float(one.time[-1])
+  ts, alive = np.asarray(one.time, np.float64), np.asarray(one.alive, bool)
+  n_alive = len(ts) if alive.all() else int(np.argmin(alive))  # alive is monotone
+  if n_alive == 0:
+    for name in PLOTS:
+      (out / name).unlink(missing_ok=True)
+    when = f"within {ts[0]:.3g} s, before its first recorded sample" if len(ts) else "with no sample recorded"
+    print(f"eval.py: note: instance {k} fell {when}; no stick diagram or time series to draw")
+    return []
+  end = float(ts[n_alive - 1])
   t0, t1 = max(0.0, end - STICK_WINDOW), end
   stick = cli.window(one, t0, t1)
-  plots.stick_diagram(g, stick.qpos, stick.time, out / "stick_diagram.png", alive=stick.alive,
-                      title=f"{inst.robot}, {what}, {t0:.0f}–{t1:.0f} s")
-  for name, (a, b) in (("time_series_start", (0.0, SERIES_WINDOW)), ("time_series", (0.0, end))):
-    plots.time_series(cli.window(one, a, b), out / f"{name}.png", desired_speed=inst.desired_speed,
-                      desired_hip_height=float(g.hip_height), param_label=param_label,
-                      title=f"{inst.robot}, {what}, {a:.0f}–{min(b, end):.0f} s")
+  span = f"{t0:.1f}–{t1:.1f} s, before the fall" if n_alive < len(ts) else f"{t0:.0f}–{t1:.0f} s"
+  written = [plots.stick_diagram(g, stick.qpos, stick.time, out / PLOTS[0], alive=stick.alive,
+                                 title=f"{inst.robot}, {what}, {span}")]
+  end = float(ts[-1])
+  for name, (a, b) in ((PLOTS[1], (0.0, SERIES_WINDOW)), (PLOTS[2], (0.0, end))):
+    written.append(plots.time_series(cli.window(one, a, b), out / name, desired_speed=inst.desired_speed,
+                                     desired_hip_height=float(g.hip_height), param_label=param_label,
+                                     title=f"{inst.robot}, {what}, {a:.0f}–{min(b, end):.0f} s"))
+  return [p.name for p in written]
 
 
 def write_video(one, inst, path, seconds):
@@ -165,8 +184,9 @@ def main_checkpoint(args):
   _, series = replay.evaluate(saved, [learners[k // len(variants)]], [insts[k]], args.duration,
                                     record_every=10)
   one = cli.take(series, 0)
-  plot_walk(one, insts[k], out, cli.param_label(saved.cfg.impl.action), f"learner {records[k]['learner']} (seed {records[k]['seed']}), greedy")
-  print(f"plots of instance {k} (learner {records[k]['learner']}) in {out}")
+  if plot_walk(one, insts[k], out, cli.param_label(saved.cfg.impl.action),
+               f"learner {records[k]['learner']} (seed {records[k]['seed']}), greedy", k):
+    print(f"plots of instance {k} (learner {records[k]['learner']}) in {out}")
   if args.video:
     write_video(one, insts[k], args.video, args.video_seconds)
 
@@ -201,6 +221,7 @@ def main(argv=None):
     series = None
   wall = time.perf_counter() - t0
   (out / "metrics.json").write_text(json.dumps(records, indent=1, default=cli.json_default))
+  write_csv(out / "metrics.csv", records)
   n_ok = sum(not r["fell"] for r in records)
   print(f"walked the full {args.duration:g} s: {n_ok}/{len(records)} in {wall:.1f} s wall")
   for r in records[:16]:
@@ -210,8 +231,8 @@ def main(argv=None):
   if series is not None:
     k = args.plot_instance
     one = cli.take(series, k)
-    plot_walk(one, instances[k], out, cli.param_label(ctl.FOOT_X), f"instance {k}: heuristic policy")
-    print(f"plots of instance {k} in {out}")
+    if plot_walk(one, instances[k], out, cli.param_label(ctl.FOOT_X), f"instance {k}: heuristic policy", k):
+      print(f"plots of instance {k} in {out}")
     if args.video:
       write_video(one, instances[k], args.video, args.video_seconds)
 
