@@ -78,9 +78,22 @@ def start(model: mjx.Model, qpos, qvel) -> Sim:
   return Sim(data=data, gait=ctl.init_gait(), metrics=metrics, qpos0=qpos, qvel0=qvel)
 
 
+# MuJoCo's state: what mjx.step reads before writing (ctrl is set by every step's controller;
+# applied forces and activations stay zero). Every other Data field is recomputed from these.
+STATE = ("time", "qpos", "qvel", "qacc_warmstart")
+
+
+def _reset_state(data: mjx.Data, fresh: mjx.Data, where) -> mjx.Data:
+  return data.replace(**{f: jnp.where(where, getattr(fresh, f), getattr(data, f)) for f in STATE})
+
+
 def restart(model: mjx.Model, sim: Sim, where) -> Sim:
-  """`sim` put back at its standing start where `where` holds."""
-  return jax.tree.map(lambda a, b: jnp.where(where, b, a), sim, start(model, sim.qpos0, sim.qvel0))
+  """`sim` put back at its standing start where `where` holds. Only the physics state is
+  selected: one select per Data field was about a tenth of a learner's kernels per step."""
+  fresh = start(model, sim.qpos0, sim.qvel0)
+  pick = lambda a, b: jax.tree.map(lambda u, v: jnp.where(where, v, u), a, b)
+  return sim._replace(data=_reset_state(sim.data, fresh.data, where), gait=pick(sim.gait, fresh.gait),
+                      metrics=pick(sim.metrics, fresh.metrics))
 
 
 def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, pparams, sim: Sim,
@@ -92,10 +105,12 @@ def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, ppara
   """
   d = sim.data
   dt = model.opt.timestep
-  gait, tau, events = ctl.step(action, g, gains, task, sim.gait, d.qpos, d.qvel,
-                               lambda obs: policy(pparams, obs), dt)
+  with jax.named_scope("controller"):  # named scopes label the compiled kernels (bench/step_profile.py)
+    gait, tau, events = ctl.step(action, g, gains, task, sim.gait, d.qpos, d.qvel,
+                                 lambda obs: policy(pparams, obs), dt)
   d = mjx.step(model, d.replace(ctrl=tau))
-  fell = failed(bounds, d.qpos, d.qvel)
+  with jax.named_scope("failure"):
+    fell = failed(bounds, d.qpos, d.qvel)
   m = sim.metrics
   alive = m.alive & ~fell
   counted = m.alive & events.touchdown
@@ -103,12 +118,13 @@ def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, ppara
   # or the solver's warm start; it stays failed.
   if restart_diverged:
     diverged = ~(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
-    d = jax.tree.map(lambda a, b: jnp.where(diverged, b, a), d, start(model, sim.qpos0, sim.qvel0).data)
-  m = Metrics(alive=alive, walked=m.walked + alive, x_start=m.x_start,
-              x_last=jnp.where(alive, d.qpos[0], m.x_last),
-              hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[1] * dt, 0.0),
-              steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0),
-              last_step=jnp.where(counted, events.step_length, m.last_step))
+    d = _reset_state(d, start(model, sim.qpos0, sim.qvel0).data, diverged)
+  with jax.named_scope("metrics"):
+    m = Metrics(alive=alive, walked=m.walked + alive, x_start=m.x_start,
+                x_last=jnp.where(alive, d.qpos[0], m.x_last),
+                hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[1] * dt, 0.0),
+                steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0),
+                last_step=jnp.where(counted, events.step_length, m.last_step))
   return sim._replace(data=d, gait=gait, metrics=m), events, fell
 
 
