@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import glob
 import json
+import os
 import pathlib
 import shutil
 import sys
@@ -46,6 +48,11 @@ def parser(suppress: bool = False):
   ap.add_argument("--min-batch", type=int, default=None,
                   help="shrink the batch to the learners still running when that quarters it or more, "
                        "but not below this (default: 16 on CPU, 4096 on a GPU)")
+  ap.add_argument("--tail-devices", type=int, default=None,
+                  help="on a GPU, continue the last learners on this many of the host's CPU cores (one JAX "
+                       "CPU device each) once they fit --tail-per-device per core; 0: never (default: every "
+                       "core when the run is on a GPU)")
+  ap.add_argument("--tail-per-device", type=int, default=4, help="learners per CPU device when the tail moves there")
   ap.add_argument("--distributed", action="store_true",
                   help="join a multi-host run (jax.distributed.initialize; see README)")
   ap.add_argument("--coordinator", default=None, help="with --distributed: host:port of process 0")
@@ -65,7 +72,10 @@ def parser(suppress: bool = False):
   ap.add_argument("--offsets", default=None,
                   help="CMAC tiling offsets the seed draws: random (each tiling its own) or lattice "
                        "(Albus's regular displacements, the whole lattice shifted)")
-  ap.add_argument("--chunk-seconds", type=float, default=10.0, help="simulated seconds between progress reports")
+  ap.add_argument("--timestep", type=float, default=None, help="physics time step in s (default 0.002)")
+  ap.add_argument("--chunk-seconds", type=float, default=10.0,
+                  help="simulated seconds per jitted chunk: progress, checkpoints, batch shrinking and the "
+                       "wall-time limit act between chunks")
   ap.add_argument("--max-wall-seconds", type=float, default=None,
                   help="stop after this much wall time; learners not done then count as not reached")
   ap.add_argument("--log-learner", type=int, default=0, help="learner whose actions are plotted per trial (Fig. 6)")
@@ -133,7 +143,8 @@ def resolve(args):
                      max_trials=base.max_trials if opt["max_trials"] is None else opt["max_trials"],
                      alpha=base.alpha if opt["alpha"] is None else opt["alpha"],
                      epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"],
-                     offsets=opt["offsets"] or base.offsets).validate()
+                     offsets=opt["offsets"] or base.offsets,
+                     timestep=base.timestep if opt["timestep"] is None else opt["timestep"]).validate()
   ns = argparse.Namespace(**{n: str(opt[n]) for n in LEARN_SWEPT if opt[n] is not None})
   conditions, swept = cli.instances_from_args(ns)
   who = experiment.Learners.grid(conditions, 1 if opt["num_seeds"] is None else opt["num_seeds"], args.first_seed)
@@ -145,6 +156,9 @@ def resolve(args):
     raise ValueError("--checkpoint-every must be >= 0 and --keep-checkpoints >= 1")
   if args.min_batch is not None and args.min_batch < 1:
     raise ValueError(f"--min-batch must be at least 1, got {args.min_batch}")
+  if args.tail_devices is not None and args.tail_devices < 0 or args.tail_per_device < 1:
+    raise ValueError(f"--tail-devices must be >= 0 and --tail-per-device >= 1, got {args.tail_devices} and "
+                     f"{args.tail_per_device}")
   opt["out"] = opt["out"] or f"runs/{args.preset}"
   return cfg, who, swept, opt
 
@@ -173,8 +187,17 @@ def grid_plots(out, records, swept, cfg):
                   "fraction reaching 100 s", what, vmin=0, vmax=1)
 
 
+def gpu_expected() -> bool:
+  """Whether JAX will find a GPU (checked before it starts: the CPU device count is fixed then)."""
+  platforms = os.environ.get("JAX_PLATFORMS", "")
+  return (not platforms or any(p in platforms for p in ("cuda", "gpu"))) and bool(glob.glob("/dev/nvidia[0-9]*"))
+
+
 def main(argv=None):
   args = parse_args(argv)
+  # The tail's CPU devices: one per core, fixed before JAX starts its backends.
+  if args.tail_devices != 0 and not args.distributed and gpu_expected():
+    jax.config.update("jax_num_cpu_devices", max(os.cpu_count() or 1, args.tail_devices or 0))
   if args.distributed:
     sharding.init_distributed(args.coordinator, args.num_processes, args.process_id)
   try:
@@ -193,6 +216,12 @@ def main(argv=None):
     if args.resume:
       ckpt.latest()  # refuse early when there is nothing to resume
     mesh = sharding.mesh(args.devices)
+    on_gpu = jax.default_backend() != "cpu"
+    if args.tail_devices and not on_gpu:
+      raise ValueError("--tail-devices moves a GPU batch's last learners to CPU cores; this run is on the CPU")
+    # None on a resume: the run's own; a fresh run on a GPU: every core.
+    tail_devices = args.tail_devices if args.tail_devices is not None or args.resume else (
+        len(jax.local_devices(backend="cpu")) if on_gpu and not args.distributed else 0)
   except (ValueError, checkpoint.CheckpointError) as e:
     sys.exit(f"train.py: error: {e}")
 
@@ -210,12 +239,13 @@ def main(argv=None):
 
   def progress(i):
     print(f"  sim {i['sim_s']:7.0f} s | wall {i['wall_s']:6.0f} s | trials {i['trials']:6d} | "
-          f"done {i['done']}/{i['learners']} | reached 100 s {i['succeeded']} | {i['steps_per_s']:.3g} steps/s",
-          flush=True)
+          f"done {i['done']}/{i['learners']} | reached 100 s {i['succeeded']} | {i['steps_per_s']:.3g} steps/s"
+          + (" | tail on CPU" if i.get("where") == "tail" else ""), flush=True)
 
   try:
     ln, info = experiment.run(cfg, who, args.base_seed, args.chunk_seconds, progress, args.max_wall_seconds,
-                              ckpt, args.checkpoint_every, args.resume, args.devices, args.min_batch)
+                              ckpt, args.checkpoint_every, args.resume, args.devices, args.min_batch,
+                              tail_devices, args.tail_per_device)
   except (checkpoint.CheckpointError, ValueError) as e:
     sys.exit(f"train.py: error: {e}")
   if args.resume:
@@ -242,7 +272,9 @@ def main(argv=None):
         mean_speed_mps=float(np.mean([records[k]["mean_speed_mps"] for k in ks if records[k]["success"]] or [np.nan])),
         learners=ks)
   experiment.write_json(out / "stats.json", dict(run=info, conditions=by_cond))
-  print(f"done in {info['wall_s']:.0f} s wall, {info['total_physics_steps'] / info['wall_s']:.3g} physics steps/s")
+  ph = info["phases"]
+  print(f"done in {info['wall_s']:.0f} s wall ({info['compile_s']:.0f} s compiling; main batch {ph['main']['wall_s']:.0f} s, "
+        f"CPU tail {ph['tail']['wall_s']:.0f} s), {info['total_physics_steps'] / info['wall_s']:.3g} physics steps/s")
   for label, s in by_cond.items():
     print(f"  {label:30s} reached 100 s: {s['success']:.0%}  median {s['median']:g}  p90 {s['p90']:g} trials "
           f"(censored at {cfg.max_trials} + 1)")

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import checkpoint, learn, rollout, sharding, walk
+from mjxbiped import checkpoint, learn, rollout, sharding, shrinking, walk
 
 SWEPT_FIELDS = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
                 "desired_speed", "ankle_control", "ankle_gain")
@@ -73,7 +73,7 @@ def from_fingerprint(run: dict) -> tuple[learn.Config, Learners, int, int]:
 
 def setup(cfg: learn.Config, who: Learners, base_seed: int = 0):
   """Batch inputs and fresh learners: (model, g, gains, task, bounds, learners, dt)."""
-  model, g, gains, task, dt = walk.build_batch(who.instances())
+  model, g, gains, task, dt = walk.build_batch(who.instances(), cfg.timestep)
   bounds = walk.bounds(len(who), cfg.impl.bounds)
   keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(base_seed), s))(jnp.asarray(who.seeds))
   init, _ = learn.batch_fns(cfg, 1)
@@ -81,41 +81,39 @@ def setup(cfg: learn.Config, who: Learners, base_seed: int = 0):
 
 
 def default_min_batch() -> int:
-  """The smallest batch worth shrinking to (bench/results/throughput_*.json): on CPU a step
-  costs 0.13 ms for 1 learner and 1.2 ms for 64; on an H100, 0.36 ms for 64, 0.45 ms for 1024
-  and 0.64 ms for 4096, so below 4096 a smaller batch saves less than its new compile (15–25 s)
-  costs (measured on the 1024 sweep: bench/results/swing_sweep_1024_h100_session7_minbatch64.json)."""
+  """The smallest batch worth shrinking to on the main devices: on CPU a step costs 0.13 ms
+  for 1 learner and 1.2 ms for 64; on an H100, 0.36 ms for 64 and 0.45 ms for 1024 (a GPU
+  step costs about its kernel count times the launch latency; bench/results/step_profile_*.json),
+  so there a smaller batch saves less than its new compile costs, and the tail's CPU devices
+  take the last learners instead."""
   return 16 if jax.default_backend() == "cpu" else 4096
 
 
-def _pow2(n: int) -> int:
-  """The smallest power of two ≥ n (n ≥ 1)."""
-  return 1 << (n - 1).bit_length()
+def _to_host(ln: learn.Learner) -> learn.Learner:
+  """A learner batch as numpy (PRNG keys as their raw data)."""
+  return jax.tree.map(np.asarray, jax.device_get(ln._replace(key=jax.random.key_data(ln.key))))
 
 
-def _rows(tree, rows):
-  """The learners `rows` of a batch (every array leaf's leading axis)."""
-  return jax.tree.map(lambda x: x[rows] if isinstance(x, jax.Array) else x, tree)
+def _from_host(ln: learn.Learner) -> learn.Learner:
+  """The inverse of `_to_host` (keys wrapped where their data lies)."""
+  return ln._replace(key=jax.random.wrap_key_data(ln.key))
 
 
 def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 10.0,
         progress: Callable[[dict], None] | None = None, max_wall_s: float | None = None,
         checkpoints: checkpoint.Checkpoints | None = None, checkpoint_every: int = 0, resume: bool = False,
-        devices: int | None = None, min_batch: int | None = None):
+        devices: int | None = None, min_batch: int | None = None, tail_devices: int | None = None,
+        tail_per_device: int = 4):
   """Runs every learner to its target or trial limit (or until `max_wall_s` has passed, when
   `info["stopped_early"]` says so), sharded over all devices (or the first `devices`). With
   `checkpoints`, saves the batch every `checkpoint_every` chunks (0: only at the end) and at
   the end; `resume` continues from the latest checkpoint of the same run. Returns the final
   `learn.Learner` batch (numpy, `len(who)` learners) and run statistics.
 
-  Before each chunk, the batch shrinks to the learners still running if that makes it a
-  quarter of its size or less: the power of two at or above their count, not below
-  `min_batch` (by default `default_min_batch()`, saved with the run), padded to the mesh; done
-  learners then stop costing steps, and each new size compiles once. Learners never interact, but XLA
-  on CPU computes a learner's floats differently in the last bits at another batch size
-  (e.g. 64 against 256), and a walker's chaos can grow that into other trials: a shrunk run
-  equals an unshrunk one in distribution, and itself bit for bit. Checkpoints hold the whole
-  batch and which learners the batch held, so a resume continues with the same batches. Not
+  The batch shrinks to the learners still running (`shrinking.Shrinker`), not below
+  `min_batch` (default `default_min_batch()`). With `tail_devices` > 0 (on a GPU), the last
+  learners move to that many of the host's CPU devices once they fit `tail_per_device` per
+  device. Both are saved with the run; a resume takes the batches its checkpoint held. Not
   with several processes.
   """
   cfg.validate()
@@ -127,47 +125,42 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   *inputs, dt = setup(cfg, who.padded(batch), base_seed)
   *batched, ln = inputs  # model, geometry, gains, task, bounds; the learners
   full_inputs, ln = sharding.put(tuple(batched), mesh), sharding.put(ln, mesh)
-  args = full_inputs
   chunk = max(1, int(round(chunk_s / dt)))
-  _, advance = learn.batch_fns(cfg, chunk)
+  advance = shrinking.Compiler(learn.batch_fns(cfg, chunk)[1])
   run_id = fingerprint(cfg, who, base_seed, chunk, batch)
-  chunks, steps, sizes = 0, 0, []
-  # While shrunk, `ln` holds the learners `rows` of the whole batch `full` (the first `real`
-  # of them distinct; the rest pad to the batch size), and `merged()` is the whole batch.
-  full, rows, real = None, None, 0
-
-  def take(rows_):
-    return sharding.put(_rows(full_inputs, rows_), mesh), sharding.put(_rows(full, rows_), mesh)
-
+  chunks, steps, kept = 0, 0, {}
   if resume:
     ln, meta = checkpoints.restore(ln, run_id)
-    chunks = meta["step"]
-    kept = meta.get("extra", {})
+    chunks, kept = meta["step"], meta.get("extra", {})
     if "min_batch" not in kept:  # written before shrinking existed: go on as it ran, unshrunk
       shrink = False
-    elif min_batch not in (None, kept["min_batch"]):
-      raise ValueError(f"min_batch: the run was saved with {kept['min_batch']}, not {min_batch}")
-    else:
-      min_batch = kept["min_batch"]
-    if kept.get("rows") is not None:  # saved while shrunk: that batch again
-      if not shrink:
-        raise checkpoint.CheckpointError("a checkpoint saved while the batch was shrunk resumes in one process only")
-      full, rows, real = ln, np.asarray(kept["rows"]), kept["real"]
-      args, ln = take(rows)
-      sizes.append([chunks, len(rows), real])
-  min_batch = default_min_batch() if min_batch is None else min_batch
+    for name, given in (("min_batch", min_batch), ("tail_devices", tail_devices)):
+      if name in kept and given is not None and given != (kept[name] or 0):
+        raise ValueError(f"{name}: the run was saved with {kept[name]}, not {given}")
+    min_batch, tail_devices = kept.get("min_batch", min_batch), kept.get("tail_devices", 0)
+    tail_per_device = kept.get("tail_per_device", tail_per_device)
+    if kept.get("rows") is not None and not shrink:
+      raise checkpoint.CheckpointError("a checkpoint saved while the batch was shrunk resumes in one process only")
+  tail = sharding.cpu_mesh(tail_devices) if tail_devices and shrink else None
+  shr = shrinking.Shrinker(mesh, default_min_batch() if min_batch is None else min_batch, tail, tail_per_device)
+  full, args = None, full_inputs  # while shrunk: the whole batch on the host, and the held rows' inputs
+  if kept.get("rows") is not None:
+    shr.resume(kept, chunks)
+    full = _to_host(ln)
+    args, ln = shr.inputs(full_inputs), _from_host(shr.learners(full))
+  for size in shr.sizes_ahead(len(who)):  # the tail's programs compile while the main batch runs
+    advance.ahead(shrinking.abstract((*full_inputs, ln), size, tail))
   first = chunks
   t0 = time.perf_counter()
+  phases = {shrinking.MAIN: dict(chunks=0, wall_s=0.0, steps=0), shrinking.TAIL: dict(chunks=0, wall_s=0.0, steps=0)}
 
   def merged(fields=None):
+    """The whole batch (or some of its fields): on the devices while unshrunk, numpy after."""
     pick = (lambda l: l) if fields is None else (lambda l: tuple(getattr(l, f) for f in fields))
-    if rows is None:
+    if full is None:
       return pick(ln)
-    return jax.tree.map(lambda a, b: a.at[rows[:real]].set(b[:real]), pick(full), pick(ln))
-
-  def held():
-    """What a checkpoint records beside the whole batch: the shrinking floor and the batch held."""
-    return dict(min_batch=min_batch, rows=None if rows is None else rows.tolist(), real=real)
+    running = ln._replace(key=jax.random.key_data(ln.key)) if fields is None else ln
+    return shr.merged(pick(full), pick(running))
 
   def counts():
     """Progress of the real learners (padding left out), fetched from every process."""
@@ -177,33 +170,43 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
 
   saved = chunks if resume else -1
   info, done = counts()
-  while info["done"] < len(who):
-    if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
-      break
-    live = np.flatnonzero(~done)
-    size = sharding.padded_size(max(min_batch, _pow2(len(live))), mesh)
-    if shrink and size <= ln.done.shape[0] // 4:
-      full, real = merged(), len(live)
-      rows = np.concatenate([live, np.full(size - real, live[-1])])
-      args, ln = take(rows)
-      sizes.append([chunks, size, real])
-    t = time.perf_counter()
-    ln = advance(*args, ln)
-    chunks += 1
-    steps += chunk * ln.done.shape[0]
-    info, done = counts()
-    info["steps_per_s"] = ln.done.shape[0] * chunk / (time.perf_counter() - t)
-    if checkpoints is not None and checkpoint_every and chunks % checkpoint_every == 0:
-      checkpoints.save(chunks, merged(), run_id, held())
-      saved = chunks
-    if progress:
-      progress(info)
+  try:
+    while info["done"] < len(who):
+      if max_wall_s is not None and time.perf_counter() - t0 > max_wall_s:
+        break
+      live = np.flatnonzero(~done)
+      move = shr.target(len(live), ln.done.shape[0]) if shrink else None
+      if move:
+        full = _to_host(merged()) if full is None else merged()
+        shr.take(live, *move, chunks)
+        args, ln = shr.inputs(full_inputs), _from_host(shr.learners(full))
+      t = time.perf_counter()
+      ln = advance(*args, ln)
+      chunks += 1
+      steps += chunk * ln.done.shape[0]
+      info, done = counts()
+      wall = time.perf_counter() - t
+      phase = phases[shr.where]
+      phase.update(chunks=phase["chunks"] + 1, wall_s=phase["wall_s"] + wall, steps=phase["steps"] + chunk)
+      info["steps_per_s"] = ln.done.shape[0] * chunk / wall
+      info["where"] = shr.where
+      if checkpoints is not None and checkpoint_every and chunks % checkpoint_every == 0:
+        checkpoints.save(chunks, merged(), run_id, shr.held())
+        saved = chunks
+      if progress:
+        progress(info)
+  finally:
+    advance.close()
   if checkpoints is not None and saved != chunks:
-    checkpoints.save(chunks, merged(), run_id, held())
+    checkpoints.save(chunks, merged(), run_id, shr.held())
   info.update(counts()[0], chunks=chunks, total_physics_steps=steps, dt=dt, first_chunk=first, devices=mesh.size,
-              batch=batch, shrunk=sizes)  # shrunk: [chunk, batch, learners running] per shrink
+              batch=batch, shrunk=[e[:3] for e in shr.history], compile_s=advance.seconds,
+              tail=dict(devices=0 if tail is None else tail.size, per_device=tail_per_device,
+                        moved=[e for e in shr.history if e[3] == shrinking.TAIL]),
+              phases=phases)  # shrunk: [chunk, batch, learners running] per shrink
   info["stopped_early"] = info["done"] < len(who)
-  return jax.tree.map(lambda x: x[:len(who)], sharding.gather(merged())), info
+  final = merged() if full is not None else _to_host(sharding.gather(merged()))
+  return _from_host(jax.tree.map(lambda x: x[:len(who)], final)), info
 
 
 def summary(cfg: learn.Config, who: Learners, ln, dt: float) -> list[dict]:

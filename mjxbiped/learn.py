@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 from mjxbiped import agent, cmac
 from mjxbiped import controller as ctl
-from mjxbiped import rollout
+from mjxbiped import robots, rollout
 from mjxbiped.robots import model_axes
 
 
@@ -76,12 +76,13 @@ class Config:
   offsets: str = "lattice"
   stride_log: int = 1024  # strides logged per learner (trial, time, action, ẋ⁺) for Fig. 6 ...
   stride_log_window: float = 20.0  # ... from the first seconds of each trial only
+  timestep: float = 0.002  # s, the physics step (every model of the run is compiled with it)
 
   @staticmethod
   def from_dict(d: dict) -> "Config":
     """The inverse of `dataclasses.asdict` (e.g. of a saved config)."""
     layout = CmacLayout(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["cmac"].items()})
-    d = dict(d)
+    d = {"timestep": 0.002, **d}  # saved before the time step was an option: the scene's 0.002 s
     if "random_offsets" in d:  # saved before `offsets` existed, always with random offsets
       if d.pop("random_offsets") is not True:
         raise ValueError("config: random_offsets false (fixed regular offsets) is no longer supported")
@@ -116,6 +117,7 @@ class Config:
       raise ValueError(f"gamma must lie in [0, 1), got {impl.gamma}")
     if impl.myopic and impl.gamma != 0:
       raise ValueError(f"a myopic implementation (eq. 7) has gamma 0, got {impl.gamma}")
+    robots.check_timestep(self.timestep)
     if self.stride_log < 0:
       raise ValueError(f"stride_log must be >= 0, got {self.stride_log}")
     self.spec()
@@ -208,19 +210,22 @@ def make(cfg: Config):
     # Q(x′, ·) once per physics step serves the policy and the TD target alike; reading the
     # weights once also lets XLA update them in place instead of copying the table.
     d = ln.sim.data
-    x_new = stride_state(ctl.events(g, gains, task, ln.sim.gait, d.qpos, d.qvel).obs)
-    q_new = agent.q(spec, ln.agent, x_new)
-    a_new = agent.act(q_new, hp.epsilon, k_act)
+    with jax.named_scope("controller"):
+      x_new = stride_state(ctl.events(g, gains, task, ln.sim.gait, d.qpos, d.qvel).obs)
+    with jax.named_scope("learner"):
+      q_new = agent.q(spec, ln.agent, x_new)
+      a_new = agent.act(q_new, hp.epsilon, k_act)
     sim, ev, fell = rollout.sim_step(impl.action, lambda *_: actions[a_new], model, g, gains, task, bounds,
                                      None, ln.sim, restart_diverged=False)  # failed trials restart below
     live = ~ln.done
 
     # Failure is checked at every physics step; a stride start makes the new action pending.
-    updates, pending, waiting = credit(impl, hp, ev, fell, q_new, Pending(x_new, a_new, jnp.bool_(True)),
-                                       ln.pending, ln.waiting, task.desired_speed)
-    ag = ln.agent
-    for p, tgt, apply in updates:
-      ag, _ = agent.learn(spec, ag, hp, p.x, p.a, tgt, live & apply)
+    with jax.named_scope("learner"):
+      updates, pending, waiting = credit(impl, hp, ev, fell, q_new, Pending(x_new, a_new, jnp.bool_(True)),
+                                         ln.pending, ln.waiting, task.desired_speed)
+      ag = ln.agent
+      for p, tgt, apply in updates:
+        ag, _ = agent.learn(spec, ag, hp, p.x, p.a, tgt, live & apply)
 
     walked = sim.metrics.walked
     reached = live & ~fell & (walked >= jnp.round(cfg.target_s / dt).astype(jnp.int32))
@@ -237,7 +242,8 @@ def make(cfg: Config):
     last = jax.tree.map(lambda a, b: jnp.where(ended, a, b), sim.metrics, ln.last)
     # Every failure (a non-finite state included) restarts from the standing start; a learner
     # that is done walks on, frozen.
-    sim = rollout.restart(model, sim, fell)
+    with jax.named_scope("restart"):
+      sim = rollout.restart(model, sim, fell)
     return Learner(sim=sim, agent=ag, key=key, pending=pending, waiting=waiting,
                    trial=ln.trial + (ended & ~done), done=done,
                    trials_to_target=jnp.where(reached, ln.trial, ln.trials_to_target),

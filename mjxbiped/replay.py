@@ -100,7 +100,7 @@ def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instanc
   `duration` s; returns (per-instance metric dicts, Record series or None)."""
   per = len(insts) // len(learners)
   rows = np.repeat(np.asarray(learners), per)
-  model, g, gains, task, dt = walk.build_batch(insts)
+  model, g, gains, task, dt = walk.build_batch(insts, saved.cfg.timestep)
   states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
   n_steps = int(round(duration / dt))
   fn = rollout.simulate(saved.cfg.impl.action, greedy(saved.cfg), n_steps, min(record_every, n_steps))

@@ -35,6 +35,15 @@ def mesh(num_devices: int | None = None) -> Mesh:
   return Mesh(np.asarray(devices), (AXIS,))
 
 
+def cpu_mesh(num_devices: int) -> Mesh:
+  """A mesh over the first `num_devices` of this host's CPU devices (their count is set
+  before JAX starts: `jax.config.update("jax_num_cpu_devices", N)`)."""
+  cpus = jax.local_devices(backend="cpu")
+  if not 1 <= num_devices <= len(cpus):
+    raise ValueError(f"tail_devices must lie in [1, {len(cpus)}] (CPU devices in this process), got {num_devices}")
+  return Mesh(np.asarray(cpus[:num_devices]), (AXIS,))
+
+
 def padded_size(n: int, m: Mesh) -> int:
   return -(-n // m.size) * m.size
 

@@ -20,7 +20,7 @@ def describe(trials_to_target: Sequence, limit: int, within: int | None = None) 
   out = dict(n=len(c), limit=limit, success=float(np.mean(c <= limit)) if len(c) else float("nan"),
              median=float(np.median(c)), p90=float(np.percentile(c, 90)))
   if within is not None:
-    out[f"within_{within}"] = float(np.mean(c <= within))
+    out[f"within_{within}"] = float(np.mean((c <= within) & (c <= limit)))  # reached, and by trial `within`
   return out
 
 

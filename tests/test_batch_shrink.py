@@ -142,3 +142,56 @@ def test_shrinking_on_four_devices(whole, tmp_path):
   assert int(four["devices"]) == 4 and four["shrunk"].tolist() == [[12, 4, 3]]
   full = results(whole[0])
   assert_close({n: [four[f"{n}.{i}"] for i in range(len(full[n]))] for n in full}, full)
+
+
+# The tail on CPU devices: the main batch on one device, the last learners moved to two.
+TAIL = r"""
+import sys
+import jax
+jax.config.update("jax_num_cpu_devices", 2)
+import numpy as np
+import test_batch_shrink as t
+from mjxbiped import checkpoint, experiment
+run = lambda ckpt, **kw: experiment.run(t.CFG, t.WHO, chunk_s=t.CHUNK_S, devices=1, min_batch=len(t.WHO),
+                                        tail_devices=2, tail_per_device=2, checkpoints=ckpt, checkpoint_every=2, **kw)
+ln, info = run(checkpoint.Checkpoints(sys.argv[2] + "/a"))
+calls = []
+def crash(i):
+  calls.append(i)
+  if len(calls) == 15:  # one chunk past the first checkpoint taken on the tail (chunk 14)
+    raise KeyboardInterrupt
+ckpt = checkpoint.Checkpoints(sys.argv[2] + "/b")
+try:
+  run(ckpt, progress=crash)
+except KeyboardInterrupt:
+  pass
+saved = ckpt.latest()
+again, info2 = run(ckpt, resume=True)
+r, r2 = t.results(ln), t.results(again)
+np.savez(sys.argv[1], moved=np.asarray([e[:3] for e in info["tail"]["moved"]]), saved=saved,
+         first=info2["first_chunk"], moved2=np.asarray([e[:3] for e in info2["tail"]["moved"]]),
+         tail_chunks=info["phases"]["tail"]["chunks"], chunks=info["chunks"], chunks2=info2["chunks"],
+         **{f"{n}.{i}": x for n in r for i, x in enumerate(r[n])}, **{f"again.{n}.{i}": x for n in r2 for i, x in enumerate(r2[n])})
+"""
+
+
+def test_tail_on_cpu_devices(whole, tmp_path):
+  """Once 3 learners run (after chunk 12) they fit 2 per device on the two tail devices
+  (a batch of 4, one row padding) and finish there: their trials as in the whole batch
+  (floats to a tolerance), and a run killed on the tail resumes there to the same results,
+  bit for bit."""
+  env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+  here = pathlib.Path(__file__).parent
+  r = subprocess.run([sys.executable, "-c", TAIL, str(tmp_path / "tail.npz"), str(tmp_path)], capture_output=True,
+                     text=True, env={**env, "PYTHONPATH": os.pathsep.join([str(here), env.get("PYTHONPATH", "")])},
+                     cwd=here.parent)
+  assert r.returncode == 0, r.stderr[-3000:]
+  got = np.load(tmp_path / "tail.npz")
+  assert got["moved"].tolist() == [[12, 4, 3]] and int(got["tail_chunks"]) == int(got["chunks"]) - 12
+  assert int(got["saved"]) == 14 and int(got["first"]) == 14 and got["moved2"].tolist() == [[14, 4, 3]]
+  assert int(got["chunks2"]) == int(got["chunks"])
+  full = results(whole[0])
+  assert_close({n: [got[f"{n}.{i}"] for i in range(len(full[n]))] for n in full}, full)
+  for n in full:
+    for i in range(len(full[n])):
+      np.testing.assert_array_equal(got[f"again.{n}.{i}"], got[f"{n}.{i}"], err_msg=n)
