@@ -1,7 +1,7 @@
 """Trains batches of CMAC Q-learners to walk (paper §VI) and writes one directory per run.
 
   python train.py                                  # small default sweep (≤ 5 min on 2 CPU cores)
-  python train.py --preset s1 --out runs/s1        # a row of SPEC §4: s1, s1_limp, s1_swing_sweep,
+  python train.py --preset s1 --out runs/s1        # a paper experiment: s1, s1_limp, s1_swing_sweep,
                                                    # s2_sf, s2_m2, s3_m2
   python train.py --preset s1 --swing-time 0.2:0.5:4 --ankle-control on,off --num-seeds 32
 

@@ -3,7 +3,7 @@
 Dense index arithmetic, no hash table: each tiling covers the box with a grid of tiles one
 tile larger than the box in every dimension (room for its offset), so tiling t's tiles occupy
 the index range [t · tiles, (t + 1) · tiles). The action is one more tiled input, measured in
-action steps, with its own tile width: nearby actions share weights (SPEC §3: a separate
+action steps, with its own tile width: nearby actions share weights (a separate
 table per action does not learn). The action's tile width may differ between tilings (a cycle
 of widths: tiling t uses `action_tile[t % len]`), e.g. narrow tilings that tell actions apart
 beside wide ones that share a weight across much of the action set, so that a failure lowers

@@ -27,7 +27,7 @@ DESCENT_FLOOR = 0.05  # m below the sole: the descending swing target stops ther
 
 
 class Gains(NamedTuple):
-  """Controller constants of one robot (tuned once per robot; SPEC §2 reports them)."""
+  """Controller constants of one robot (tuned once per robot; the paper gives none)."""
 
   k_z: float  # stance: vertical virtual spring (N/m) ...
   b_z: float  # ... and damper (N s/m)
@@ -48,7 +48,7 @@ class Gains(NamedTuple):
 
 
 # B_a (the paper gives none): 640 N s for both robots, where the clip of eq. 5–6 takes over at
-# a speed error of 0.01 m/s (SF) / 0.03 m/s (M2). SPEC's probe value, 20, clips only at
+# a speed error of 0.01 m/s (SF) / 0.03 m/s (M2). A first probe's value, 20, clips only at
 # 0.33 / 0.92 m/s; raising it made every learning row faster and let S1 learn T_s 0.5 at all
 # (results/learning/ankle_gain_exploration.json). The walking core was tuned under 20.
 GAINS = {

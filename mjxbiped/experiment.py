@@ -24,7 +24,7 @@ from mjxbiped import checkpoint, learn, rollout, sharding, shrinking, walk
 SWEPT_FIELDS = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
                 "desired_speed", "ankle_control", "ankle_gain")
 # Fields a saved run's conditions may lack, with the value those runs used: B_a was 20 N s for
-# both robots before it became an option (session 4).
+# both robots before it became an option.
 OLD_DEFAULTS = dict(ankle_gain=20.0)
 
 
@@ -249,7 +249,7 @@ def write_json(path: pathlib.Path, obj):
 # Each preset sets its own action tile (below).
 FINE_CMAC = dict(tile_widths="0.25,0.05,1.0", tilings=32)
 
-# Named presets: the rows of SPEC §4, and a small default sweep for a 2-core CPU.
+# Named presets: the paper's experiments (§VI), and a small default sweep for a 2-core CPU.
 # Each maps command-line option names to their values (swept options in the one syntax).
 PRESETS = {
     "default": dict(implementation="s1", robot="spring_flamingo", swing_time="0.3", ankle_control="on,off",
@@ -278,7 +278,7 @@ PRESETS = {
     # layouts and step sizes tried on seeds 0-7 (results/learning/s3_reward_exploration.json).
     "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100,
                   **FINE_CMAC, action_tile=9),
-    # S1 learned from scratch on every variant of a mass × length grid, both robots (issue 4).
+    # S1 learned from scratch on every variant of a mass × length grid, both robots.
     "robustness_grid": dict(implementation="s1", robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
                             length_scale="0.85:1.15:5", ankle_control="on", num_seeds=16, max_trials=100),
 }

@@ -52,7 +52,7 @@ IMPLEMENTATIONS = {
 
 @dataclasses.dataclass(frozen=True)
 class CmacLayout:
-  """Tile coding of the stride state (ẋ⁺, x_ha⁺, l_step⁺) and the action (SPEC §3's probe)."""
+  """Tile coding of the stride state (ẋ⁺, x_ha⁺, l_step⁺) and the action."""
 
   low: tuple[float, float, float] = (-0.1, -0.1, 0.0)
   high: tuple[float, float, float] = (1.3, 0.3, 0.5)

@@ -1,6 +1,6 @@
 """Hand-written swing policies: a non-learning baseline and proof that the controller walks.
 
-A foot placement from velocity alone falls within seconds from the standing start (SPEC §2).
+A foot placement from velocity alone falls within seconds from the standing start.
 This one predicts the hip speed at touch-down with a linear inverted pendulum from the
 stride-start state, then places the foot by that prediction.
 """
@@ -16,7 +16,7 @@ from mjxbiped import kinematics as kin
 from mjxbiped.controller import Gains, StrideObs, Task
 from mjxbiped.robots import Geometry
 
-# (a, b) of x_f = a v̂ + b (v̂ − ẋ_d) per robot. SPEC §2's probe used (0.28, 0.10) for SF; with
+# (a, b) of x_f = a v̂ + b (v̂ − ẋ_d) per robot. A first probe used (0.28, 0.10) for SF; with
 # this controller that walked at 0.60 m/s, and a = 0.20 brings SF to 0.67 m/s (a 15-point
 # batch sweep of a ∈ 0.20–0.28, b ∈ 0.05–0.15, all of which walked). M2 as in the probe.
 LIP_COEFFS = {"spring_flamingo": (0.20, 0.10), "m2": (0.186, 0.084)}

@@ -23,7 +23,7 @@ from mujoco import mjx
 
 SCENE = pathlib.Path(__file__).resolve().parent.parent / "assets" / "scene.xml"
 
-# Choices the paper leaves open, in one place, each with its reason (SPEC §1).
+# Choices the paper leaves open, in one place, each with its reason.
 BODY_COM_ABOVE_HIP = 0.20  # m; IHMC's Spring Flamingo value; the paper gives none, used for both robots.
 THIGH_COM_FRACTION = 0.5  # of thigh length below the hip: mid-length, the neutral choice.
 SHIN_COM_FRACTION = 0.5  # of shin length below the knee: mid-length, the neutral choice.

@@ -136,8 +136,9 @@ class Shrinker:
 
 
 class Compiler:
-  """Compiles the chunk program for batches the run will reach, in a background thread, so
-  that a move costs no compile on the critical path. Falls back to the jitted function."""
+  """Calls the chunk program `fn(*inputs, learners) -> learners`, compiled once per shape and
+  placement, and compiles the batches a run will reach ahead, in a background thread, so
+  that a move costs no compile on the critical path."""
 
   def __init__(self, fn):
     self.fn, self._pool, self._jobs = fn, concurrent.futures.ThreadPoolExecutor(1), {}
@@ -168,7 +169,14 @@ class Compiler:
       t = time.perf_counter()
       job.result()
       self.seconds += time.perf_counter() - t
-    return job.result()(*args)
+    # The output (the learners) is the next call's last argument: give it back the argument's
+    # shardings, which XLA may have written otherwise (e.g. replicated on one device), so the
+    # next call finds the same program instead of compiling another.
+    want = [x.sharding if isinstance(x, jax.Array) else None for x in jax.tree.leaves(args[-1])]
+    out = job.result()(*args)
+    leaves, tree = jax.tree.flatten(out)
+    return jax.tree.unflatten(tree, [jax.device_put(x, w) if w is not None and x.sharding != w else x
+                                     for x, w in zip(leaves, want)])
 
   def close(self):
     self._pool.shutdown(wait=False, cancel_futures=True)

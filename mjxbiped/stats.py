@@ -1,4 +1,4 @@
-"""Statistics over learners: censored trials-to-target, percentiles, one-sided tests (SPEC §3)."""
+"""Statistics over learners: censored trials-to-target, percentiles, one-sided tests."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Swept values from the command line and their Cartesian product (SPEC §5).
+"""Swept values from the command line and their Cartesian product.
 
 One syntax for every swept option: a value `v`, a list `a,b,c`, or a range `LO:HI:N`
 (N evenly spaced values, ends included). Several swept options form their Cartesian product.

@@ -5,7 +5,7 @@ At every stride start the oracle runs all 41 swing times of Table IV from the cu
 worst; no learning, no function approximation. `--timing` says which ẋ′ rewards the action:
 `next` (the COM passing the ankle of the foot the action placed, in the next stride: the
 learner's) or `own` (the crossing in the action's own stride, over the previous action's
-foot: the learner's before session 5). The JSON records the walk and the actions chosen.
+foot: an earlier learner's). The JSON records the walk and the actions chosen.
 
   python scripts/myopic_oracle.py --timing next,own --duration 20 --out results/walking/s3_myopic_oracle.json
 """

@@ -9,7 +9,7 @@ import pytest
 
 from mjxbiped import agent, cmac
 
-SPEC = cmac.make_spec((-0.1, -0.1, 0.0), (1.3, 0.3, 0.5), (0.5, 0.1, 1.0), 21, 14, 16)  # S1's layout
+LAYOUT = cmac.make_spec((-0.1, -0.1, 0.0), (1.3, 0.3, 0.5), (0.5, 0.1, 1.0), 21, 14, 16)  # S1's layout
 # Two stride states more than one ẋ⁺ tile (0.5 m/s) apart: they share no tile, so updating
 # one leaves the other's Q-values alone.
 X = jnp.asarray([0.2, 0.05, 0.25])
@@ -30,12 +30,12 @@ def hyper(alpha=0.5, gamma=0.9, epsilon=0.0, r_fail=-1.0):
 
 
 def q(state, x):
-  return np.asarray(q_fn(SPEC, state.weights, state.offsets, x))
+  return np.asarray(q_fn(LAYOUT, state.weights, state.offsets, x))
 
 
 def set_q(state, x, a, value):
   """Q(x, a) ← value with one α = 1 update (the target is reached exactly)."""
-  state, _ = learn_fn(SPEC, state, hyper(alpha=1.0), x, a, jnp.float32(value), True)
+  state, _ = learn_fn(LAYOUT, state, hyper(alpha=1.0), x, a, jnp.float32(value), True)
   np.testing.assert_allclose(q(state, x)[a], value, atol=1e-6)
   return state
 
@@ -44,7 +44,7 @@ def set_q(state, x, a, value):
 def prepared():
   """Q(x′, 10) = 0.8 (the max over x′'s actions: neighbours share only some of its tiles, each
   0.8 / 16, and the rest are 0) and Q(x, A) = −0.3."""
-  state = agent.init(SPEC, jax.random.key(0), 0.5)
+  state = agent.init(LAYOUT, jax.random.key(0), 0.5)
   state = set_q(state, X_NEXT, 10, 0.8)
   assert np.all(q(state, X) == 0.0)  # no tile shared with x′
   state = set_q(state, X, A, -0.3)
@@ -55,7 +55,7 @@ def prepared():
 
 
 def check_update(state, hp, tgt, want_delta, want_q):
-  new, delta = learn_fn(SPEC, state, hp, X, A, tgt, True)
+  new, delta = learn_fn(LAYOUT, state, hp, X, A, tgt, True)
   np.testing.assert_allclose(float(delta), want_delta, atol=1e-6)
   np.testing.assert_allclose(q(new, X)[A], want_q, atol=1e-6)
   np.testing.assert_array_equal(q(new, X_NEXT), q(state, X_NEXT))  # x′ untouched
@@ -65,7 +65,7 @@ def check_update(state, hp, tgt, want_delta, want_q):
 def test_delayed_reward(prepared):
   """Eq. 3: r = 0 until failure, γ = 0.9."""
   hp = hyper(alpha=0.5, gamma=0.9)
-  tgt = target_fn(SPEC, prepared, hp, jnp.float32(0.0), X_NEXT, False)
+  tgt = target_fn(LAYOUT, prepared, hp, jnp.float32(0.0), X_NEXT, False)
   # target = r + γ max_u′ Q(x′, u′) = 0 + 0.9 × 0.8 = 0.72
   np.testing.assert_allclose(float(tgt), 0.72, atol=1e-6)
   # δ = 0.72 − Q(x, A) = 0.72 − (−0.3) = 1.02;  Q(x, A) ← −0.3 + α δ = −0.3 + 0.5 × 1.02 = 0.21
@@ -74,7 +74,7 @@ def test_delayed_reward(prepared):
 
 def test_delayed_reward_alpha_one(prepared):
   hp = hyper(alpha=1.0, gamma=0.9)
-  tgt = target_fn(SPEC, prepared, hp, jnp.float32(0.0), X_NEXT, False)
+  tgt = target_fn(LAYOUT, prepared, hp, jnp.float32(0.0), X_NEXT, False)
   # α = 1: Q(x, A) becomes the target 0.72; δ = 0.72 + 0.3 = 1.02.
   check_update(prepared, hp, tgt, 1.02, 0.72)
 
@@ -85,7 +85,7 @@ def test_myopic_reward(prepared):
   reward = -k_r * abs(speed - desired)  # −0.5 × |0.9 − 0.7| = −0.1
   np.testing.assert_allclose(reward, -0.1)
   hp = hyper(alpha=0.5, gamma=0.0)
-  tgt = target_fn(SPEC, prepared, hp, jnp.float32(reward), X_NEXT, False)
+  tgt = target_fn(LAYOUT, prepared, hp, jnp.float32(reward), X_NEXT, False)
   # target = −0.1 + 0 × 0.8 = −0.1
   np.testing.assert_allclose(float(tgt), -0.1, atol=1e-6)
   # δ = −0.1 − (−0.3) = 0.2;  Q(x, A) ← −0.3 + 0.5 × 0.2 = −0.2
@@ -96,7 +96,7 @@ def test_failure(prepared):
   """On failure the target is R_f, whatever the reward and the next state's Q-values."""
   for gamma, reward in ((0.9, 0.0), (0.0, -0.1)):
     hp = hyper(alpha=0.5, gamma=gamma, r_fail=-1.0)
-    tgt = target_fn(SPEC, prepared, hp, jnp.float32(reward), X_NEXT, True)
+    tgt = target_fn(LAYOUT, prepared, hp, jnp.float32(reward), X_NEXT, True)
     np.testing.assert_allclose(float(tgt), -1.0)
     # δ = −1 − (−0.3) = −0.7;  Q(x, A) ← −0.3 + 0.5 × (−0.7) = −0.65
     check_update(prepared, hp, tgt, -0.7, -0.65)
@@ -104,7 +104,7 @@ def test_failure(prepared):
 
 def test_learn_not_applied(prepared):
   hp = hyper(alpha=0.5)
-  new, delta = learn_fn(SPEC, prepared, hp, X, A, jnp.float32(-1.0), False)
+  new, delta = learn_fn(LAYOUT, prepared, hp, X, A, jnp.float32(-1.0), False)
   np.testing.assert_array_equal(np.asarray(new.weights), np.asarray(prepared.weights))
   np.testing.assert_allclose(float(delta), -0.7, atol=1e-6)  # δ is still reported
 
@@ -112,7 +112,7 @@ def test_learn_not_applied(prepared):
 def test_generalisation_to_other_actions(prepared):
   """Q(x, A) = −0.3 spreads −0.3/16 to each tile: an action sharing s of the 16 tiles has
   Q = −0.3 s / 16, and actions ≥ 14 away (one action tile) keep 0."""
-  idx = jax.vmap(lambda a: cmac.indices(SPEC, prepared.offsets, X, a))(jnp.arange(21))
+  idx = jax.vmap(lambda a: cmac.indices(LAYOUT, prepared.offsets, X, a))(jnp.arange(21))
   shared = np.asarray((idx == idx[A]).sum(axis=1))
   np.testing.assert_allclose(q(prepared, X), -0.3 * shared / 16, atol=1e-6)
   assert np.all(q(prepared, X)[A + 14:] == 0.0)
@@ -124,15 +124,15 @@ KEYS = jax.random.split(jax.random.key(1), 4000)
 
 
 def test_greedy_ties_to_first_action():
-  state = agent.init(SPEC, jax.random.key(2), 1.0)
-  acts = np.asarray(act_fn(SPEC, state, X, jnp.float32(0.0), KEYS[:200]))
+  state = agent.init(LAYOUT, jax.random.key(2), 1.0)
+  acts = np.asarray(act_fn(LAYOUT, state, X, jnp.float32(0.0), KEYS[:200]))
   assert np.all(acts == 0)
 
 
 def test_greedy_after_lowering_the_first_actions():
   # With one action per action tile, actions share no weights: lowering Q(x, 0..k) leaves
   # actions k+1.. at 0, the max, and the first of them is chosen.
-  spec = cmac.make_spec(SPEC.low, SPEC.high, SPEC.width, 21, 1, 16)
+  spec = cmac.make_spec(LAYOUT.low, LAYOUT.high, LAYOUT.width, 21, 1, 16)
   state = agent.init(spec, jax.random.key(3), 1.0)
   hp = hyper(alpha=1.0)
   for k in range(4):
@@ -147,19 +147,19 @@ def test_greedy_after_lowering_the_first_actions():
 def test_greedy_is_first_maximiser_with_shared_tiles():
   # S1's layout: lowering Q(x, 0..k) also lowers its neighbours by their shared tiles; the
   # greedy action is the first whose Q equals the max (0, for actions ≥ 14 tiles away).
-  state = agent.init(SPEC, jax.random.key(4), 1.0)
+  state = agent.init(LAYOUT, jax.random.key(4), 1.0)
   hp = hyper(alpha=1.0)
   for k in range(6):
-    state, _ = learn_fn(SPEC, state, hp, X, k, jnp.float32(-0.5), True)
+    state, _ = learn_fn(LAYOUT, state, hp, X, k, jnp.float32(-0.5), True)
     qs = q(state, X)
-    a = int(act_fn(SPEC, state, X, jnp.float32(0.0), KEYS[:1])[0])
+    a = int(act_fn(LAYOUT, state, X, jnp.float32(0.0), KEYS[:1])[0])
     assert qs[a] == qs.max() and np.all(qs[:a] < qs.max()), (k, a, qs)
     assert a > k
 
 
 def lowered_state():
   """A state whose greedy action at X is 7 (Q(x, 7) = 0.5 with one action per tile)."""
-  spec = cmac.make_spec(SPEC.low, SPEC.high, SPEC.width, 21, 1, 16)
+  spec = cmac.make_spec(LAYOUT.low, LAYOUT.high, LAYOUT.width, 21, 1, 16)
   state = agent.init(spec, jax.random.key(5), 1.0)
   state, _ = agent.learn(spec, state, hyper(alpha=1.0), X, 7, jnp.float32(0.5), True)
   return spec, state
@@ -192,10 +192,10 @@ def test_epsilon_explores_that_often():
 
 
 def test_init():
-  a = agent.init(SPEC, jax.random.key(10), 0.5)
-  b = agent.init(SPEC, jax.random.key(11), 0.5)
-  a2 = agent.init(SPEC, jax.random.key(10), 0.5)
-  assert a.weights.shape == (SPEC.size,) and a.weights.dtype == jnp.float32
+  a = agent.init(LAYOUT, jax.random.key(10), 0.5)
+  b = agent.init(LAYOUT, jax.random.key(11), 0.5)
+  a2 = agent.init(LAYOUT, jax.random.key(10), 0.5)
+  assert a.weights.shape == (LAYOUT.size,) and a.weights.dtype == jnp.float32
   assert np.all(np.asarray(a.weights) == 0.0)
   assert a.offsets.shape == (16, 4)
   off_a, off_b = np.asarray(a.offsets), np.asarray(b.offsets)
@@ -203,15 +203,15 @@ def test_init():
   assert not np.any(off_a == off_b)  # another key: other tilings (every entry differs)
   np.testing.assert_array_equal(off_a, np.asarray(a2.offsets))  # same key: the same tilings
   # By default the key shifts the regular lattice; "random" draws every tiling's offset.
-  np.testing.assert_array_equal(off_a, np.asarray(cmac.lattice_offsets(jax.random.key(10), SPEC)))
-  r = agent.init(SPEC, jax.random.key(10), 0.5, offsets="random")
-  np.testing.assert_array_equal(np.asarray(r.offsets), np.asarray(cmac.random_offsets(jax.random.key(10), SPEC)))
+  np.testing.assert_array_equal(off_a, np.asarray(cmac.lattice_offsets(jax.random.key(10), LAYOUT)))
+  r = agent.init(LAYOUT, jax.random.key(10), 0.5, offsets="random")
+  np.testing.assert_array_equal(np.asarray(r.offsets), np.asarray(cmac.random_offsets(jax.random.key(10), LAYOUT)))
 
 
 def test_init_under_vmap_over_seeds():
   keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(jnp.arange(3))
-  states = jax.vmap(lambda k: agent.init(SPEC, k, 1.0))(keys)
-  assert states.weights.shape == (3, SPEC.size)
+  states = jax.vmap(lambda k: agent.init(LAYOUT, k, 1.0))(keys)
+  assert states.weights.shape == (3, LAYOUT.size)
   off = np.asarray(states.offsets)
   assert not np.array_equal(off[0], off[1]) and not np.array_equal(off[1], off[2])
-  np.testing.assert_array_equal(off[1], np.asarray(agent.init(SPEC, keys[1], 1.0).offsets))
+  np.testing.assert_array_equal(off[1], np.asarray(agent.init(LAYOUT, keys[1], 1.0).offsets))

@@ -83,7 +83,7 @@ def test_agents_read_from_a_state_of_another_structure(tmp_path):
 
 
 def test_committed_checkpoint_of_an_older_version_evaluates():
-  """results/learning/s1_cpu (session 2) predates the ankle-gain option and the learner's
+  """results/learning/s1_cpu (2026-12) predates the ankle-gain option and the learner's
   pending fields, and names its tiling offsets `random_offsets`: it loads with the B_a (20)
   and the offsets (random) it ran with, and its trained CMACs."""
   saved = replay.load(REPO / "results/learning/s1_cpu/checkpoints")

@@ -37,7 +37,7 @@ FAST_WINDOW = 150  # open-loop comparison window of the fast options: single sup
 def _task():
   return ctl.Task(*(jnp.float32(v) for v in (0.3, 0.3, 0.7, 0.4, 1.0)))
 
-# The reference trajectory's B_a (SPEC's probe value; the default became 640 in session 5). At
+# The reference trajectory's B_a (a first probe's value; the default is now 640). At
 # 640 the touch-down is harder and the converged test's qpos check sees 8.7e-6 at 3 of 1800
 # elements (steps 179 and 197) against its 1e-6: not re-measured and re-asserted yet.
 REFERENCE_B_ANKLE = 20.0
