@@ -29,16 +29,15 @@ import pathlib
 import platform
 import re
 import sys
-import time
 from importlib import metadata
 
 import jax
 from mujoco import mjx
 
-from mjxbiped import controller as ctl
-from mjxbiped import learn, policies, rollout, walk
-from mjxbiped.robots import model_axes
 from mujoco.mjx._src.types import DisableBit
+
+import throughput  # bench/throughput.py: the same loops, timed the same way
+from mjxbiped import learn, walk
 
 # Scopes a kernel is attributed to, innermost first: the first that its op name contains.
 SCOPES = ("solve", "fwd_position", "fwd_velocity", "fwd_actuation", "fwd_acceleration", "euler",
@@ -138,54 +137,16 @@ def jobs(batch: int, n_steps: int, kinds, variant: str):
   insts = [walk.Instance(swing_time=t, initial_speed=0.0) for t in (0.2, 0.3, 0.4, 0.5) for _ in range(per)][:batch]
   insts += [insts[-1]] * (batch - len(insts))
   args, _ = walk.heuristic_inputs(insts)
-  model = with_options(args[0], variant)
-  args = (model,) + args[1:]
-  _, g, gains, task, bounds, _ = args
-  out = {}
-  if "raw" in kinds:
-    def tape(*a):
-      def one(m, g, gains, task, bounds, pp):
-        def body(sim, _):
-          sim, _, _ = rollout.sim_step(ctl.FOOT_X, policies.lip_foot_placement, m, g, gains, task, bounds, pp, sim)
-          return sim, sim.data.ctrl
-        sim = rollout.init(m, g, task)
-        return sim.data, jax.lax.scan(body, sim, None, length=n_steps)[1]
-      return jax.vmap(one, in_axes=(model_axes(a[0]),) + (0,) * 5)(*a)
-
-    def raw(m, d, ctrl):
-      one = lambda m, d, c: jax.lax.scan(lambda d, u: (mjx.step(m, d.replace(ctrl=u)), None), d, c)[0]
-      return jax.vmap(one, in_axes=(model_axes(m), 0, 0))(m, d, ctrl)
-    d0, ctrl = jax.jit(tape)(*args)
-    out["raw"] = (jax.jit(raw), (model, d0, ctrl))
-  if "walk" in kinds:
-    out["walk"] = (rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n_steps), args)
-  if "learn" in kinds:
-    cfg = SWEEP_CFG
-    init, advance = learn.batch_fns(cfg, n_steps, donate=False)
-    keys = jax.random.split(jax.random.key(0), batch)
-    b = walk.bounds(batch, cfg.impl.bounds)
-    out["learn"] = (advance, (model, g, gains, task, b, init(model, g, task, keys)))
-  return out
+  return throughput.jobs(batch, n_steps, kinds, (with_options(args[0], variant),) + args[1:], SWEEP_CFG)
 
 
 def measure(fns: dict, batch: int, n_steps: int, repeats: int) -> dict:
-  res = {}
-  for name, (fn, args) in fns.items():
-    t0 = time.perf_counter()
-    compiled = fn.lower(*args).compile()
-    jax.block_until_ready(compiled(*args))
-    kernels, by_scope = kernel_counts(compiled.as_text(), n_steps)
-    res[name] = dict(compile_s=time.perf_counter() - t0, times_s=[], fn=compiled, kernels_per_step=kernels,
-                     kernels_by_scope=by_scope)
-  for _ in range(repeats):
-    for name, (_, args) in fns.items():
-      t0 = time.perf_counter()
-      jax.block_until_ready(res[name]["fn"](*args))
-      res[name]["times_s"].append(time.perf_counter() - t0)
+  def kernels(compiled):
+    n, by_scope = kernel_counts(compiled.as_text(), n_steps)
+    return dict(kernels_per_step=n, kernels_by_scope=by_scope)
+  res = throughput.measure(fns, batch, n_steps, repeats, inspect=kernels)
   for r in res.values():
-    del r["fn"]
     r["ms_per_step"] = 1e3 * min(r["times_s"]) / n_steps
-    r["steps_per_s"] = batch * n_steps / min(r["times_s"])
     r["us_per_kernel"] = 1e3 * r["ms_per_step"] / max(r["kernels_per_step"], 1)
   return res
 

@@ -37,9 +37,11 @@ from mjxbiped.robots import model_axes
 KINDS = ("raw", "walk", "learn")
 
 
-def jobs(batch: int, n_steps: int, kinds):
-  """name → (jitted function, its arguments) for `batch` default Spring Flamingo instances."""
-  args, _ = walk.heuristic_inputs([walk.Instance()] * batch)
+def jobs(batch: int, n_steps: int, kinds, args=None, cfg: learn.Config = learn.Config()):
+  """name → (jitted function, its arguments) for `batch` default Spring Flamingo instances
+  (or the heuristic's batch inputs `args`; `cfg`: the learner of the "learn" kind)."""
+  if args is None:
+    args, _ = walk.heuristic_inputs([walk.Instance()] * batch)
   model, g, gains, task, bounds, _ = args
   out = {}
   if "raw" in kinds:
@@ -60,13 +62,14 @@ def jobs(batch: int, n_steps: int, kinds):
   if "walk" in kinds:
     out["walk"] = (rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n_steps), args)
   if "learn" in kinds:
-    init, advance = learn.batch_fns(learn.Config(), n_steps, donate=False)
+    init, advance = learn.batch_fns(cfg, n_steps, donate=False)
     keys = jax.random.split(jax.random.key(0), batch)
-    out["learn"] = (advance, (model, g, gains, task, bounds, init(model, g, task, keys)))
+    out["learn"] = (advance, (model, g, gains, task, walk.bounds(batch, cfg.impl.bounds), init(model, g, task, keys)))
   return out
 
 
-def measure(fns: dict, batch: int, n_steps: int, repeats: int) -> dict:
+def measure(fns: dict, batch: int, n_steps: int, repeats: int, inspect=None) -> dict:
+  """Compile time and the best of `repeats` calls per job; `inspect(compiled)` adds fields."""
   res = {}
   for name, (fn, args) in fns.items():
     t0 = time.perf_counter()
@@ -75,7 +78,8 @@ def measure(fns: dict, batch: int, n_steps: int, repeats: int) -> dict:
     mem = compiled.memory_analysis()
     res[name] = dict(compile_s=time.perf_counter() - t0, times_s=[], fn=compiled,
                      bytes_per_instance=None if mem is None else
-                     (mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes) / batch)
+                     (mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes) / batch,
+                     **(inspect(compiled) if inspect else {}))
   for _ in range(repeats):
     for name, (_, args) in fns.items():
       t0 = time.perf_counter()
