@@ -273,8 +273,9 @@ def main(argv=None):
         learners=ks)
   experiment.write_json(out / "stats.json", dict(run=info, conditions=by_cond))
   ph = info["phases"]
-  print(f"done in {info['wall_s']:.0f} s wall ({info['compile_s']:.0f} s compiling; main batch {ph['main']['wall_s']:.0f} s, "
-        f"CPU tail {ph['tail']['wall_s']:.0f} s), {info['total_physics_steps'] / info['wall_s']:.3g} physics steps/s")
+  print(f"done in {info['wall_s']:.0f} s wall (main batch {ph['main']['wall_s']:.0f} s, CPU tail {ph['tail']['wall_s']:.0f} s; "
+        f"{info['compile_s']:.0f} s of it waiting on compiles), "
+        f"{info['total_physics_steps'] / info['wall_s']:.3g} physics steps/s")
   for label, s in by_cond.items():
     print(f"  {label:30s} reached 100 s: {s['success']:.0%}  median {s['median']:g}  p90 {s['p90']:g} trials "
           f"(censored at {cfg.max_trials} + 1)")

@@ -206,7 +206,6 @@ def make(cfg: Config):
   def step(model, g, gains, task, bounds, ln: Learner) -> Learner:
     hp = hyper()
     dt = model.opt.timestep
-    key, k_act = jax.random.split(ln.key)
     # Q(x′, ·) once per physics step serves the policy and the TD target alike; reading the
     # weights once also lets XLA update them in place instead of copying the table.
     d = ln.sim.data
@@ -214,7 +213,11 @@ def make(cfg: Config):
       x_new = stride_state(ctl.events(g, gains, task, ln.sim.gait, d.qpos, d.qvel).obs)
     with jax.named_scope("learner"):
       q_new = agent.q(spec, ln.agent, x_new)
-      a_new = agent.act(q_new, hp.epsilon, k_act)
+      if cfg.epsilon > 0:  # static: a greedy learner draws no random numbers
+        key, k_act = jax.random.split(ln.key)
+        a_new = agent.act(q_new, hp.epsilon, k_act)
+      else:
+        key, a_new = ln.key, jnp.argmax(q_new).astype(jnp.int32)  # ties to the first action
     sim, ev, fell = rollout.sim_step(impl.action, lambda *_: actions[a_new], model, g, gains, task, bounds,
                                      None, ln.sim, restart_diverged=False)  # failed trials restart below
     live = ~ln.done
