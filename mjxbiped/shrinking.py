@@ -146,12 +146,13 @@ class Compiler:
 
   @staticmethod
   def _key(args):
-    return tuple((x.shape, str(x.dtype), x.sharding) for x in jax.tree.leaves(args) if isinstance(x, jax.Array))
+    """Shape, type and placement of every array (or ShapeDtypeStruct) argument."""
+    return tuple((x.shape, str(x.dtype), x.sharding) for x in jax.tree.leaves(args)
+                 if isinstance(x, (jax.Array, jax.ShapeDtypeStruct)))
 
   def ahead(self, abstract_args):
     """Starts compiling for arguments shaped and placed like `abstract_args` (ShapeDtypeStructs)."""
-    key = tuple((x.shape, str(x.dtype), x.sharding) for x in jax.tree.leaves(abstract_args)
-                if isinstance(x, jax.ShapeDtypeStruct))
+    key = self._key(abstract_args)
     if key not in self._jobs:
       self._jobs[key] = self._pool.submit(lambda: self.fn.lower(*abstract_args).compile())
 
