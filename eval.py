@@ -9,7 +9,9 @@
 Swept options take a value `v`, a list `a,b,c` or a range `LO:HI:N`; several form their
 Cartesian product, and every instance runs in one jitted call. With --checkpoint, the saved
 learners' greedy policies walk their own task on each variant (--robot, --mass-scale,
---length-scale or --grid; default: their own robot). Writes DIR/metrics.json and
+--length-scale or --grid; default: their own robot), on MJX or (--engine c) C MuJoCo with the
+controller and CMAC lookup in float64, at the run's time step or --timestep. An option that
+does not apply to the mode given is refused. Writes DIR/metrics.json and
 metrics.csv (one record per instance), a stick diagram and time series of one instance
 (a note instead when it fell before its first recorded sample), robustness tables and
 heatmaps for a mass × length grid, and with --video an MP4. A variant that falls never stops
@@ -36,21 +38,25 @@ SERIES_WINDOW = 10.0  # s: a close-up of the start, besides the whole walk
 
 def parse_args(argv=None):
   ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  ap.add_argument("--policy", choices=["heuristic"], default="heuristic",
-                  help="heuristic: the LIP foot-placement baseline (S1 action); ignored with --checkpoint")
+  ap.add_argument("--policy", choices=["heuristic"], default=None,
+                  help="heuristic (default without --checkpoint): the LIP foot-placement baseline (S1 action)")
   ap.add_argument("--checkpoint", default=None, help="a training run's DIR/checkpoints: replay its learners")
   ap.add_argument("--step", type=int, default=None, help="checkpoint step (default: the latest)")
-  ap.add_argument("--learners", default="all", help="all, or learner indices i,j,... of the checkpoint")
+  ap.add_argument("--learners", default=None, help="all (default), or learner indices i,j,... of the checkpoint")
   ap.add_argument("--grid", nargs="+", default=None, metavar="NAME=VALUES",
                   help="robustness grid, e.g. mass_scale=0.7:1.3:7 length_scale=0.85:1.15:7")
   ap.add_argument("--video", default=None, metavar="FILE.mp4", help="render the plotted instance's walk")
-  ap.add_argument("--video-seconds", type=float, default=10.0, help="seconds of the walk the video shows, from the start")
+  ap.add_argument("--video-seconds", type=float, default=None,
+                  help="seconds of the walk the video shows, from the start (default 10)")
   ap.add_argument("--duration", type=float, default=100.0, help="seconds to walk")
   ap.add_argument("--engine", choices=["mjx", "c"], default="mjx",
-                  help="mjx: one batched call; c: C MuJoCo, one instance after another (reference)")
+                  help="mjx: one batched call; c: C MuJoCo (reference): the heuristic one instance after "
+                       "another, saved learners side by side with controller and CMAC in float64")
+  ap.add_argument("--timestep", type=float, default=None,
+                  help="physics time step in s (default: the scene's 0.002, or with --checkpoint the run's)")
   ap.add_argument("--out", required=True, help="output directory")
   ap.add_argument("--overwrite", action="store_true", help="replace an existing DIR/metrics.json")
-  ap.add_argument("--plot-instance", type=int, default=0, help="instance whose gait is plotted")
+  ap.add_argument("--plot-instance", type=int, default=None, help="instance whose gait is plotted (default 0)")
   cli.add_swept_args(ap, EVAL_SWEPT)
   return ap.parse_args(argv)
 
@@ -112,12 +118,19 @@ def write_csv(path, records):
     w.writerows(records)
 
 
-def check_video_path(args):
+def check_common(args):
+  """Options of both modes; fills in the defaults of those whose absence is checked."""
+  if args.video_seconds is not None and args.video is None:
+    raise ValueError("--video-seconds applies only with --video")
+  args.video_seconds = 10.0 if args.video_seconds is None else args.video_seconds
   if not args.video_seconds > 0:
     raise ValueError(f"--video-seconds must be positive, got {args.video_seconds}")
   if args.video is not None:
     if pathlib.Path(args.video).exists() and not args.overwrite:
       raise ValueError(f"--video: {args.video} exists; pass --overwrite or choose another file")
+  robots.check_timestep(args.timestep)
+  if not args.duration > 0:
+    raise ValueError(f"--duration must be positive, got {args.duration}")
 
 
 def main_checkpoint(args):
@@ -126,8 +139,9 @@ def main_checkpoint(args):
     if given:
       raise ValueError(f"--{given[0].replace('_', '-')}: with --checkpoint the task is the run's; "
                        "only --robot, --mass-scale, --length-scale and --grid vary the robot")
-    if not args.duration > 0:
-      raise ValueError(f"--duration must be positive, got {args.duration}")
+    if args.policy is not None:
+      raise ValueError("--policy: with --checkpoint the policies are the saved learners' (greedy)")
+    check_common(args)
     grid = replay.parse_grid(args.grid) if args.grid else {}
     swept = {n: cli.swept_values(args, [n])[n] for n in VARIANT if getattr(args, n) is not None}
     both = [n for n in grid if n in swept]
@@ -137,20 +151,22 @@ def main_checkpoint(args):
     variants = replay.sweep.product(swept) if swept else [{}]
     for v in variants:
       robots.get_robot(v.get("robot", "spring_flamingo"), v.get("mass_scale", 1.0), v.get("length_scale", 1.0))
-    check_video_path(args)
     saved = replay.load(args.checkpoint, args.step)
-    learners = replay.parse_learners(args.learners, len(saved.who))
+    learners = replay.parse_learners("all" if args.learners is None else args.learners, len(saved.who))
     insts = replay.instances(saved, learners, variants)
+    args.plot_instance = args.plot_instance or 0
     if not 0 <= args.plot_instance < len(insts):
       raise ValueError(f"--plot-instance must lie in [0, {len(insts) - 1}], got {args.plot_instance}")
     out = cli.prepare_out(args.out, ["metrics.json"], args.overwrite)
   except (ValueError, checkpoint.CheckpointError) as e:
     sys.exit(f"eval.py: error: {e}")
 
+  dt = saved.cfg.timestep if args.timestep is None else args.timestep
   print(f"checkpoint step {saved.step} ({saved.cfg.implementation}, {len(saved.who)} learners): "
-        f"{len(learners)} learner(s) × {len(variants)} variant(s), {args.duration:g} s each", flush=True)
+        f"{len(learners)} learner(s) × {len(variants)} variant(s), {args.duration:g} s each, engine "
+        f"{args.engine}, dt {dt:g} s", flush=True)
   t0 = time.perf_counter()
-  records, _ = replay.evaluate(saved, learners, insts, args.duration)
+  records, _ = replay.evaluate(saved, learners, insts, args.duration, engine=args.engine, timestep=args.timestep)
   wall = time.perf_counter() - t0
   (out / "metrics.json").write_text(json.dumps(records, indent=1, default=cli.json_default))
   write_csv(out / "metrics.csv", records)
@@ -182,7 +198,7 @@ def main_checkpoint(args):
 
   k = args.plot_instance
   _, series = replay.evaluate(saved, [learners[k // len(variants)]], [insts[k]], args.duration,
-                                    record_every=10)
+                              record_every=10, engine=args.engine, timestep=args.timestep)
   one = cli.take(series, 0)
   if plot_walk(one, insts[k], out, cli.param_label(saved.cfg.impl.action),
                f"learner {records[k]['learner']} (seed {records[k]['seed']}), greedy", k):
@@ -201,12 +217,19 @@ def main(argv=None):
   try:
     if args.grid:
       raise ValueError("--grid needs --checkpoint (the heuristic sweeps --mass-scale and --length-scale)")
-    check_video_path(args)
+    for name in ("step", "learners"):
+      if getattr(args, name) is not None:
+        raise ValueError(f"--{name} needs --checkpoint")
+    if args.engine == "c":  # the C engine of the heuristic records no time series
+      for name in ("video", "plot_instance"):
+        if getattr(args, name) is not None:
+          raise ValueError(f"--{name.replace('_', '-')}: the heuristic on --engine c records no time series to "
+                           "draw (use --engine mjx)")
+    check_common(args)
     instances, swept = cli.instances_from_args(args)
+    args.plot_instance = args.plot_instance or 0
     if not 0 <= args.plot_instance < len(instances):
       raise ValueError(f"--plot-instance must lie in [0, {len(instances) - 1}], got {args.plot_instance}")
-    if not args.duration > 0:
-      raise ValueError(f"--duration must be positive, got {args.duration}")
     out = cli.prepare_out(args.out, ["metrics.json"], args.overwrite)
   except ValueError as e:
     sys.exit(f"eval.py: error: {e}")
@@ -215,9 +238,9 @@ def main(argv=None):
         f"{args.duration:g} s each, engine {args.engine}", flush=True)
   t0 = time.perf_counter()
   if args.engine == "mjx":
-    records, series = walk.run_heuristic(instances, args.duration)
+    records, series = walk.run_heuristic(instances, args.duration, timestep=args.timestep)
   else:
-    records = [reference.walk_c(inst, args.duration)[0] for inst in instances]
+    records = [reference.walk_c(inst, args.duration, timestep=args.timestep)[0] for inst in instances]
     series = None
   wall = time.perf_counter() - t0
   (out / "metrics.json").write_text(json.dumps(records, indent=1, default=cli.json_default))

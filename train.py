@@ -8,7 +8,8 @@
 Swept options take a value `v`, a list `a,b,c` or a range `LO:HI:N`; several form their
 Cartesian product, times --num-seeds, and all learners run as one batch (on the GPU when
 there is one). Writes DIR/config.json, summary.json (one record per learner),
-learning_curves.csv (long form), stats.json and plots.
+learning_curves.csv (long form), stats.json and plots. At the end every learner's final greedy
+policy walks once with learning off (summary.json: frozen_walked_s, frozen_success).
 """
 
 from __future__ import annotations
@@ -21,11 +22,12 @@ import os
 import pathlib
 import shutil
 import sys
+import time
 
 import jax
 import numpy as np
 
-from mjxbiped import checkpoint, cli, experiment, learn, plots, sharding, stats
+from mjxbiped import checkpoint, cli, experiment, learn, plots, replay, sharding, stats
 
 LEARN_SWEPT = experiment.SWEPT_FIELDS
 
@@ -73,6 +75,9 @@ def parser(suppress: bool = False):
                   help="CMAC tiling offsets the seed draws: random (each tiling its own) or lattice "
                        "(Albus's regular displacements, the whole lattice shifted)")
   ap.add_argument("--timestep", type=float, default=None, help="physics time step in s (default 0.002)")
+  ap.add_argument("--target", choices=learn.TARGETS, default=None,
+                  help="when a learner is done: paper (default), at its first trial walking 100 s; frozen, "
+                       "once an evaluation trial after such a trial (greedy, learning off) walks 100 s too")
   ap.add_argument("--chunk-seconds", type=float, default=10.0,
                   help="simulated seconds per jitted chunk: progress, checkpoints, batch shrinking and the "
                        "wall-time limit act between chunks")
@@ -144,7 +149,8 @@ def resolve(args):
                      alpha=base.alpha if opt["alpha"] is None else opt["alpha"],
                      epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"],
                      offsets=opt["offsets"] or base.offsets,
-                     timestep=base.timestep if opt["timestep"] is None else opt["timestep"]).validate()
+                     timestep=base.timestep if opt["timestep"] is None else opt["timestep"],
+                     target=opt.get("target") or base.target).validate()
   ns = argparse.Namespace(**{n: str(opt[n]) for n in LEARN_SWEPT if opt[n] is not None})
   conditions, swept = cli.instances_from_args(ns)
   who = experiment.Learners.grid(conditions, 1 if opt["num_seeds"] is None else opt["num_seeds"], args.first_seed)
@@ -253,7 +259,12 @@ def main(argv=None):
   if info["stopped_early"]:
     print(f"stopped at the wall-time limit: {info['learners'] - info['done']} learner(s) not done "
           "(their trials_to_target is null; stats.json records stopped_early)")
-  records = experiment.summary(cfg, who, ln, info["dt"])
+  # Every learner's final greedy policy walks with learning off: the weights a learner ends with
+  # are not those of the trial that walked (it learns during that trial too).
+  t = time.perf_counter()
+  frozen = replay.frozen(cfg, who, ln.agent, args.devices)
+  info["frozen_walk_wall_s"] = time.perf_counter() - t
+  records = experiment.summary(cfg, who, ln, info["dt"], frozen)
   if jax.process_count() > 1:  # each process's share: the learners on its devices
     per = info["batch"] // jax.process_count()
     mine = range(jax.process_index() * per, min((jax.process_index() + 1) * per, len(who)))
@@ -270,15 +281,22 @@ def main(argv=None):
     by_cond[condition_label(inst, swept)] = dict(
         condition=dataclasses.asdict(inst), **stats.describe(ttt, cfg.max_trials, within=90),
         mean_speed_mps=float(np.mean([records[k]["mean_speed_mps"] for k in ks if records[k]["success"]] or [np.nan])),
-        learners=ks)
+        frozen_success=float(np.mean([records[k]["frozen_success"] for k in ks])), learners=ks)
+    if cfg.target == "frozen":  # the same statistics of the trials to a walking frozen policy
+      by_cond[condition_label(inst, swept)]["frozen_target"] = stats.describe(
+          [records[k]["trials_to_frozen"] for k in ks], cfg.max_trials, within=90)
   experiment.write_json(out / "stats.json", dict(run=info, conditions=by_cond))
   ph = info["phases"]
   print(f"done in {info['wall_s']:.0f} s wall (main batch {ph['main']['wall_s']:.0f} s, CPU tail {ph['tail']['wall_s']:.0f} s; "
         f"{info['compile_s']:.0f} s of it waiting on compiles), "
-        f"{info['total_physics_steps'] / info['wall_s']:.3g} physics steps/s")
+        f"{info['total_physics_steps'] / info['wall_s']:.3g} physics steps/s; frozen policies walked in "
+        f"{info['frozen_walk_wall_s']:.0f} s")
   for label, s in by_cond.items():
-    print(f"  {label:30s} reached 100 s: {s['success']:.0%}  median {s['median']:g}  p90 {s['p90']:g} trials "
-          f"(censored at {cfg.max_trials} + 1)")
+    print(f"  {label:30s} reached {cfg.target_s:g} s: {s['success']:.0%}  median {s['median']:g}  p90 {s['p90']:g} "
+          f"trials (censored at {cfg.max_trials} + 1); frozen policy walks {cfg.target_s:g} s: {s['frozen_success']:.0%}")
+    if "frozen_target" in s:
+      f = s["frozen_target"]
+      print(f"  {'':30s} frozen target: {f['success']:.0%}  median {f['median']:g}  p90 {f['p90']:g} trials")
 
   if all(len(swept.get(n, ())) > 1 for n in ("mass_scale", "length_scale")):
     grid_plots(out, records, swept, cfg)

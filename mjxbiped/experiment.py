@@ -209,18 +209,25 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   return _from_host(jax.tree.map(lambda x: x[:len(who)], final)), info
 
 
-def summary(cfg: learn.Config, who: Learners, ln, dt: float) -> list[dict]:
+def summary(cfg: learn.Config, who: Learners, ln, dt: float, frozen=None) -> list[dict]:
   """One record per learner: seed, swept values, trials_to_target (None if not reached),
-  success, and the last trial's walking metrics (the walking core's names)."""
+  success, with `frozen` = (seconds walked, walked the target) of its final greedy policy
+  (`replay.frozen`) frozen_walked_s and frozen_success, under the frozen target
+  trials_to_frozen (None if not reached), and the last trial's walking metrics (the walking
+  core's names)."""
   walking = rollout.summarize(ln.last, dt)
   out = []
   for k in range(len(who)):
     inst = who.conditions[who.cond[k]]
-    ttt = int(ln.trials_to_target[k])
+    ttt, ttf = int(ln.trials_to_target[k]), int(ln.trials_to_frozen[k])
     rec = dict(learner=k, seed=who.seeds[k], condition=who.cond[k], implementation=cfg.implementation,
                **{f: getattr(inst, f) for f in SWEPT_FIELDS},
                trials_to_target=ttt if ttt > 0 else None, success=ttt > 0, done=bool(ln.done[k]),
                trials_run=int(np.sum(~np.isnan(ln.curve[k]))), max_trials=cfg.max_trials)
+    if frozen is not None:
+      rec.update(frozen_walked_s=float(frozen[0][k]), frozen_success=bool(frozen[1][k]))
+    if cfg.target == "frozen":
+      rec.update(trials_to_frozen=ttf if ttf > 0 else None)
     rec.update({key: (bool(v[k]) if v.dtype == bool else int(v[k]) if key == "steps" else float(v[k]))
                 for key, v in walking.items()})
     out.append(rec)

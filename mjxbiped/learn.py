@@ -2,7 +2,8 @@
 
 One learner runs trials in sequence (standing start at its initial speed; a trial ends at
 failure or at the target of 100 s walking), keeping its CMAC across trials, until it reaches
-the target or its trial limit. Everything per physics step is written for one learner and
+the target or its trial limit (with `Config.target` "frozen": until an evaluation trial, greedy
+and without updates, walks the target). Everything per physics step is written for one learner and
 vmapped over the batch; the host advances the batch in chunks of simulated time.
 
 Learners that are done keep stepping (a vmapped batch cannot drop members) but their agent,
@@ -50,6 +51,9 @@ IMPLEMENTATIONS = {
 }
 
 
+TARGETS = ("paper", "frozen")
+
+
 @dataclasses.dataclass(frozen=True)
 class CmacLayout:
   """Tile coding of the stride state (ẋ⁺, x_ha⁺, l_step⁺) and the action."""
@@ -77,12 +81,17 @@ class Config:
   stride_log: int = 1024  # strides logged per learner (trial, time, action, ẋ⁺) for Fig. 6 ...
   stride_log_window: float = 20.0  # ... from the first seconds of each trial only
   timestep: float = 0.002  # s, the physics step (every model of the run is compiled with it)
+  # When a learner is done (TARGETS): "paper", at its first trial walking target_s (§VI's count);
+  # "frozen", once its greedy policy walks target_s with learning off (an evaluation trial after
+  # each trial that walked it), since the updates within a walking trial change the policy.
+  target: str = "paper"
 
   @staticmethod
   def from_dict(d: dict) -> "Config":
     """The inverse of `dataclasses.asdict` (e.g. of a saved config)."""
     layout = CmacLayout(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["cmac"].items()})
-    d = {"timestep": 0.002, **d}  # saved before the time step was an option: the scene's 0.002 s
+    # Saved before these were options: the scene's 0.002 s, the paper's target.
+    d = {"timestep": 0.002, "target": "paper", **d}
     if "random_offsets" in d:  # saved before `offsets` existed, always with random offsets
       if d.pop("random_offsets") is not True:
         raise ValueError("config: random_offsets false (fixed regular offsets) is no longer supported")
@@ -108,6 +117,8 @@ class Config:
       raise ValueError(f"alpha (step size) must be positive, got {self.alpha}")
     if not 0 <= self.epsilon <= 1:
       raise ValueError(f"epsilon must lie in [0, 1], got {self.epsilon}")
+    if self.target not in TARGETS:
+      raise ValueError(f"target: unknown {self.target!r}; known: {', '.join(TARGETS)}")
     if self.offsets not in agent.OFFSETS:
       raise ValueError(f"offsets: unknown {self.offsets!r}; known: {', '.join(agent.OFFSETS)}")
     impl = self.impl
@@ -141,6 +152,8 @@ class Learner(NamedTuple):
   trial: jax.Array  # number of the current trial, from 1
   done: jax.Array  # bool: target reached or trial limit used up
   trials_to_target: jax.Array  # the first trial that reached the target; 0 if none
+  evaluating: jax.Array  # bool, target "frozen": this trial is an evaluation (greedy, no updates)
+  trials_to_frozen: jax.Array  # target "frozen": learning trials until the evaluation walked; 0 if none
   curve: jax.Array  # (max_trials,) seconds walked per trial; NaN for trials not run
   last: rollout.Metrics  # metrics of the last finished trial
   log: jax.Array  # (stride_log, 4): trial, time in trial, action value, ẋ⁺; NaN where unused
@@ -199,7 +212,8 @@ def make(cfg: Config):
     none = Pending(jnp.zeros(3, jnp.float32), jnp.int32(0), jnp.bool_(False))
     return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.offsets), key=key,
                    pending=none, waiting=none, trial=jnp.int32(1),
-                   done=jnp.bool_(False), trials_to_target=jnp.int32(0),
+                   done=jnp.bool_(False), trials_to_target=jnp.int32(0), evaluating=jnp.bool_(False),
+                   trials_to_frozen=jnp.int32(0),
                    curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,
                    log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0))
 
@@ -213,14 +227,17 @@ def make(cfg: Config):
       x_new = stride_state(ctl.events(g, gains, task, ln.sim.gait, d.qpos, d.qvel).obs)
     with jax.named_scope("learner"):
       q_new = agent.q(spec, ln.agent, x_new)
+      greedy = jnp.argmax(q_new).astype(jnp.int32)  # ties to the first action
       if cfg.epsilon > 0:  # static: a greedy learner draws no random numbers
         key, k_act = jax.random.split(ln.key)
-        a_new = agent.act(q_new, hp.epsilon, k_act)
+        a_new = jnp.where(ln.evaluating, greedy, agent.act(q_new, hp.epsilon, k_act))
       else:
-        key, a_new = ln.key, jnp.argmax(q_new).astype(jnp.int32)  # ties to the first action
+        key, a_new = ln.key, greedy
     sim, ev, fell = rollout.sim_step(impl.action, lambda *_: actions[a_new], model, g, gains, task, bounds,
                                      None, ln.sim, restart_diverged=False)  # failed trials restart below
     live = ~ln.done
+    # An evaluation trial (target "frozen") walks the policy as it stands.
+    learning = live if cfg.target == "paper" else live & ~ln.evaluating
 
     # Failure is checked at every physics step; a stride start makes the new action pending.
     with jax.named_scope("learner"):
@@ -228,28 +245,35 @@ def make(cfg: Config):
                                          ln.pending, ln.waiting, task.desired_speed)
       ag = ln.agent
       for p, tgt, apply in updates:
-        ag, _ = agent.learn(spec, ag, hp, p.x, p.a, tgt, live & apply)
+        ag, _ = agent.learn(spec, ag, hp, p.x, p.a, tgt, learning & apply)
 
     walked = sim.metrics.walked
     reached = live & ~fell & (walked >= jnp.round(cfg.target_s / dt).astype(jnp.int32))
     ended = live & (fell | reached)
     i = jnp.clip(ln.trial - 1, 0, cfg.max_trials - 1)
-    curve = ln.curve.at[i].set(jnp.where(ended, walked * dt, ln.curve[i]))
+    curve = ln.curve.at[i].set(jnp.where(ended & learning, walked * dt, ln.curve[i]))
     log, log_n = ln.log, ln.log_n
     if cfg.stride_log:
-      logged = live & ev.stride_start & (log_n < cfg.stride_log) & (ln.sim.data.time < cfg.stride_log_window)
+      logged = learning & ev.stride_start & (log_n < cfg.stride_log) & (ln.sim.data.time < cfg.stride_log_window)
       row = jnp.stack([ln.trial.astype(jnp.float32), ln.sim.data.time, actions[a_new], ev.obs.speed])
       j = jnp.minimum(log_n, cfg.stride_log - 1)
       log, log_n = log.at[j].set(jnp.where(logged, row, log[j])), log_n + logged
-    done = ln.done | reached | (ended & (ln.trial >= cfg.max_trials))
+    if cfg.target == "paper":
+      evaluate_next, walks_frozen = jnp.bool_(False), jnp.bool_(False)
+      done = ln.done | reached | (ended & (ln.trial >= cfg.max_trials))
+    else:  # a learning trial that walked is followed by an evaluation trial of the same number
+      evaluate_next, walks_frozen = reached & learning, reached & ln.evaluating
+      done = ln.done | walks_frozen | (ended & ~evaluate_next & (ln.trial >= cfg.max_trials))
     last = jax.tree.map(lambda a, b: jnp.where(ended, a, b), sim.metrics, ln.last)
-    # Every failure (a non-finite state included) restarts from the standing start; a learner
-    # that is done walks on, frozen.
+    # Every failure (a non-finite state included) restarts from the standing start, and so does
+    # an evaluation trial; a learner that is done walks on, frozen.
     with jax.named_scope("restart"):
-      sim = rollout.restart(model, sim, fell)
+      sim = rollout.restart(model, sim, fell if cfg.target == "paper" else fell | evaluate_next)
     return Learner(sim=sim, agent=ag, key=key, pending=pending, waiting=waiting,
-                   trial=ln.trial + (ended & ~done), done=done,
-                   trials_to_target=jnp.where(reached, ln.trial, ln.trials_to_target),
+                   trial=ln.trial + (ended & ~done & ~evaluate_next), done=done,
+                   trials_to_target=jnp.where(reached & (ln.trials_to_target == 0), ln.trial, ln.trials_to_target),
+                   evaluating=jnp.where(ended, evaluate_next, ln.evaluating),
+                   trials_to_frozen=jnp.where(walks_frozen, ln.trial, ln.trials_to_frozen),
                    curve=curve, last=last, log=log, log_n=log_n)
 
   return init, step

@@ -1,5 +1,6 @@
 """The same controller on C MuJoCo: the trusted reference for MJX, and the CPU path a user
-would otherwise take (one instance per process, the physics in C, the controller jitted).
+would otherwise take (one instance per process, the physics in C, the controller jitted);
+`walk_batch` walks any policy (a saved learner's greedy CMAC lookup) so, in float64.
 """
 
 from __future__ import annotations
@@ -88,3 +89,92 @@ def walk_c(inst: Instance, duration: float, solver: str = "fast", timestep: floa
               mean_hip_height_m=z_sum / max(walked_s, 1e-9), steps=steps,
               mean_step_length_m=step_sum / max(steps, 1), robot=inst.robot, mass_scale=inst.mass_scale,
               length_scale=inst.length_scale, solver=solver, engine="c"), wall
+
+
+def _wide(tree):
+  """Floating leaves as float64 (call under jax.enable_x64), the rest as they are."""
+  def one(x):
+    x = np.asarray(x)
+    return jnp.asarray(x, jnp.float64 if np.issubdtype(x.dtype, np.floating) else x.dtype)
+  return jax.tree.map(one, tree)
+
+
+def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, record_every: int = 0,
+               timestep: float | None = None):
+  """Instances walked side by side on C MuJoCo, each from its standing start under
+  `policy(pparams[i], obs)` (as `rollout.simulate`'s, e.g. a learner's greedy CMAC lookup).
+
+  The controller, state machine, policy and failure check are the MJX walk's own functions,
+  vmapped and jitted under JAX's x64 mode, so they compute in float64 on each instance's
+  mujoco.MjData; C MuJoCo steps the same model and options in float64. The start posture is
+  `controller.standing_start`'s, rounded to float32 as in the MJX walk, so both engines start
+  alike. An instance stops at its failure.
+
+  Args:
+    action: FOOT_X or SWING_TIME (what the policy's value means).
+    pparams: the policies' parameters, batched over the instances.
+    bounds: (V_l, V_u, Z_l) of the failure region.
+    timestep: the physics time step (s); None: the scene's.
+  Returns:
+    (metrics as `rollout.summarize`'s, Record series batched over the instances (up to the
+    last failure) or None, seconds simulated).
+  """
+  robots.check_timestep(timestep)
+  ps = [robots.get_robot(i.validate().robot, i.mass_scale, i.length_scale) for i in insts]
+  models = [robots.build_model(p, timestep) for p in ps]
+  datas = [mujoco.MjData(m) for m in models]
+  dt, n = float(models[0].opt.timestep), len(insts)
+  n_steps = int(round(duration / dt))
+  every = min(record_every, n_steps)
+  stack = lambda trees: jax.tree.map(lambda *xs: np.stack([np.asarray(x, np.float64) for x in xs]), *trees)
+  with jax.enable_x64(True):
+    task = ctl.Task(*(np.asarray([float(getattr(i, f)) for i in insts]) for f in ctl.Task._fields))
+    fixed = _wide((stack([robots.geometry(p, xp=np) for p in ps]), stack([i.gains() for i in insts]), task,
+                   rollout.Bounds(*(np.full(n, v) for v in bounds)), pparams))
+
+    @jax.jit
+    def control(fixed, gs, qpos, qvel):
+      def one(g, gains, task, b, pp, gs, q, v):
+        gs, tau, ev = ctl.step(action, g, gains, task, gs, q, v, lambda o: policy(pp, o), dt)
+        return gs, tau, ev.touchdown, ev.step_length, rollout.failed(b, q, v)
+      return jax.vmap(one)(*fixed, gs, qpos, qvel)
+
+    qpos0, qvel0 = jax.vmap(ctl.standing_start)(fixed[0], fixed[2])
+    for d, q, v in zip(datas, np.asarray(qpos0, np.float64), np.asarray(qvel0, np.float64)):
+      d.qpos[:], d.qvel[:] = q, v
+    gs = _wide(jax.vmap(lambda _: ctl.init_gait())(jnp.arange(n)))
+    alive, diverged = np.ones(n, bool), np.zeros(n, bool)
+    walked, steps = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    x_start = np.asarray(qpos0[:, 0], np.float64)
+    x_last, z_sum, step_sum, last_step = x_start.copy(), np.zeros(n), np.zeros(n), np.zeros(n)
+    samples = []
+    for k in range(n_steps + 1):
+      qpos, qvel = np.stack([d.qpos for d in datas]), np.stack([d.qvel for d in datas])
+      gs_next, tau, touchdown, step_length, fell = control(fixed, gs, qpos, qvel)
+      if k:  # the state after step k - 1: as rollout.sim_step's failure check and metrics
+        alive &= ~(np.asarray(fell) | diverged)
+        walked += alive
+        x_last = np.where(alive, qpos[:, 0], x_last)
+        z_sum += np.where(alive, qpos[:, 1] * dt, 0.0)
+        if every and (k % every == 0 or not alive.any()):  # and where the last one fell
+          samples.append(rollout.Record(
+              time=np.asarray([d.time for d in datas]), qpos=qpos, qvel=qvel,
+              state=np.asarray(jax.vmap(ctl.paper_state)(gs)), param=np.asarray(gs.param),
+              step_length=last_step.copy(), alive=alive.copy()))
+      if k == n_steps or not alive.any():
+        break
+      gs = gs_next
+      counted = alive & np.asarray(touchdown)
+      steps += counted
+      step_sum += np.where(counted, np.asarray(step_length), 0.0)
+      last_step = np.where(counted, np.asarray(step_length), last_step)
+      tau = np.asarray(tau)
+      for i in np.flatnonzero(alive):
+        datas[i].ctrl[:] = tau[i]
+        mujoco.mj_step(models[i], datas[i])
+        # The C engine resets a diverged simulation silently (time back to 0): a failure.
+        diverged[i] = datas[i].time < (k + 0.5) * dt or datas[i].warning.number[list(_DIVERGED)].any()
+  metrics = rollout.Metrics(alive=alive, walked=walked, x_start=x_start, x_last=x_last, hip_z_time=z_sum,
+                            steps=steps, step_sum=step_sum, last_step=last_step)
+  rec = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *samples) if every and samples else None
+  return rollout.summarize(metrics, dt), rec, n_steps * dt

@@ -2,7 +2,8 @@
 
 A checkpoint's fingerprint rebuilds the run's config and learners; the CMAC of each chosen
 learner then drives `rollout.simulate` greedily (ε = 0, ties to the first action) for every
-variant, all in one batch: evaluation instance = (learner, variant).
+variant, all in one batch: evaluation instance = (learner, variant); or the same controller
+and CMAC in float64 on C MuJoCo (`reference.walk_batch`). `frozen` walks a finished run's learners so.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import agent, checkpoint, experiment, learn, rollout, sweep, walk
+from mjxbiped import agent, checkpoint, experiment, learn, reference, rollout, sharding, sweep, walk
 
 GRID_NAMES = ("mass_scale", "length_scale")
 GRID_RANGE = (0.5, 2.0)  # scale factors a robustness grid may take (models stay physical)
@@ -88,32 +89,66 @@ def instances(saved: Saved, learners: Sequence[int], variants: Sequence[dict]) -
   return out
 
 
-def greedy(cfg: learn.Config):
-  """policy(agent state, stride obs) → action value, greedy (ε = 0, ties to the first)."""
-  spec, actions = cfg.spec(), jnp.asarray(cfg.impl.actions, jnp.float32)
-  return lambda state, obs: actions[jnp.argmax(agent.q(spec, state, learn.stride_state(obs)))]
+def greedy(cfg: learn.Config, dtype=jnp.float32):
+  """policy(agent state, stride obs) → action value of `dtype`, greedy (ε = 0, ties to the first)."""
+  spec = cfg.spec()
+  # The action table is made where the policy is traced (float64 only exists under x64 mode).
+  return lambda state, obs: jnp.asarray(cfg.impl.actions, dtype)[
+      jnp.argmax(agent.q(spec, state, learn.stride_state(obs)))]
+
+
+def walk_mjx(cfg: learn.Config, agents: agent.AgentState, insts: Sequence[walk.Instance], duration: float,
+             record_every: int = 0, timestep: float | None = None, mesh=None):
+  """Instance i walks from its standing start under agent i's greedy policy on MJX, learning
+  off, at `timestep` (default the run's), split over `mesh` (default one device). Returns
+  (metrics as rollout.summarize's, Record series or None, seconds simulated)."""
+  model, g, gains, task, dt = walk.build_batch(insts, cfg.timestep if timestep is None else timestep)
+  n_steps = int(round(duration / dt))
+  args = (model, g, gains, task, walk.bounds(len(insts), cfg.impl.bounds), jax.tree.map(jnp.asarray, agents))
+  if mesh is not None:
+    args = sharding.put(args, mesh)
+  every = min(record_every, n_steps)
+  sim, rec = rollout.simulate(cfg.impl.action, greedy(cfg), n_steps, every)(*args)
+  return rollout.summarize(sharding.gather(sim.metrics), dt), (sharding.gather(rec) if every else None), n_steps * dt
+
+
+def frozen(cfg: learn.Config, who: experiment.Learners, agents: agent.AgentState, devices: int | None = None):
+  """Every learner's final greedy policy walked for `cfg.target_s` from the standing start,
+  learning off, on the run's devices: (seconds walked, walked the whole target) per learner."""
+  mesh = sharding.mesh(devices)
+  n = sharding.padded_size(len(who), mesh)
+  rows = np.minimum(np.arange(n), len(who) - 1)  # padded with copies of the last learner
+  metrics, _, _ = walk_mjx(cfg, jax.tree.map(lambda x: np.asarray(x)[rows], agents), who.padded(n).instances(),
+                           cfg.target_s, mesh=mesh)
+  return metrics["walked_s"][:len(who)], ~metrics["fell"][:len(who)]
+
+
+ENGINES = ("mjx", "c")
 
 
 def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instance], duration: float,
-             record_every: int = 0):
+             record_every: int = 0, engine: str = "mjx", timestep: float | None = None):
   """Walks every instance (learner-major, len(insts) a multiple of len(learners)) for
-  `duration` s; returns (per-instance metric dicts, Record series or None)."""
+  `duration` s on `engine` (mjx, or c: C MuJoCo, controller and CMAC in float64) at
+  `timestep` (default the run's); returns (per-instance metric dicts, Record series or None)."""
+  if engine not in ENGINES:
+    raise ValueError(f"engine: unknown {engine!r}; known: {', '.join(ENGINES)}")
   per = len(insts) // len(learners)
   rows = np.repeat(np.asarray(learners), per)
-  model, g, gains, task, dt = walk.build_batch(insts, saved.cfg.timestep)
-  states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
-  n_steps = int(round(duration / dt))
-  fn = rollout.simulate(saved.cfg.impl.action, greedy(saved.cfg), n_steps, min(record_every, n_steps))
-  sim, rec = fn(model, g, gains, task, walk.bounds(len(insts), saved.cfg.impl.bounds), states)
-  metrics = rollout.summarize(jax.device_get(sim.metrics), dt)
+  states = jax.tree.map(lambda x: np.asarray(x)[rows], saved.agents)
+  if engine == "mjx":
+    metrics, rec, walked = walk_mjx(saved.cfg, states, insts, duration, record_every, timestep)
+  else:
+    metrics, rec, walked = reference.walk_batch(saved.cfg.impl.action, greedy(saved.cfg, jnp.float64), states, insts,
+                                                saved.cfg.impl.bounds, duration, record_every, timestep)
   records = []
   for i, (k, inst) in enumerate(zip(rows, insts)):
     r = dict(learner=int(k), seed=saved.who.seeds[k], **dataclasses.asdict(inst))
     r.update({key: (bool(v[i]) if v.dtype == bool else int(v[i]) if key == "steps" else float(v[i]))
               for key, v in metrics.items()})
-    r["duration_s"] = n_steps * dt
+    r.update(duration_s=walked, engine=engine, timestep=saved.cfg.timestep if timestep is None else timestep)
     records.append(r)
-  return records, (jax.device_get(rec) if record_every else None)
+  return records, rec
 
 
 def grid_table(records: Sequence[dict], grid: dict[str, list[float]]) -> list[dict]:

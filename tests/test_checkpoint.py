@@ -235,7 +235,9 @@ def test_eval_checkpoint_grid(uninterrupted, tmp_path):
 @pytest.mark.parametrize("extra, needle", [
     (["--learners", "9"], "outside the checkpoint's learners"), (["--grid", "mass=1"], "unknown quantity"),
     (["--swing-time", "0.4"], "the task is the run's"), (["--step", "12345"], "no checkpoint step 12345"),
-    (["--grid", "mass_scale=1", "--mass-scale", "1"], "both given")])
+    (["--grid", "mass_scale=1", "--mass-scale", "1"], "both given"),
+    (["--policy", "heuristic"], "the policies are the saved learners'"), (["--timestep", "-1"], "timestep"),
+    (["--video-seconds", "3"], "applies only with --video")])
 def test_eval_checkpoint_bad_input(uninterrupted, tmp_path, capsys, extra, needle):
   argv = ["--checkpoint", str(uninterrupted[2].directory), "--out", str(tmp_path / "e"), *extra]
   with pytest.raises(SystemExit) as e:

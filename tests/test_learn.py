@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import train
-from mjxbiped import agent, experiment, learn, walk
+from mjxbiped import agent, experiment, learn, replay, walk
 
 TARGET_S = 5.0
 CFG = learn.Config(implementation="s1", max_trials=12, target_s=TARGET_S)
@@ -205,6 +205,57 @@ def test_summary_records(trained, tmp_path):
   rows = list(csv.DictReader(open(tmp_path / "c.csv")))
   assert len(rows) == sum(r["trials_run"] for r in records)
   assert [int(r["trial"]) for r in rows if r["learner"] == "0"] == list(range(1, records[0]["trials_run"] + 1))
+
+
+# --- the frozen target --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def frozen_target(trained):
+  """The same learners under target "frozen", and the final greedy policies of both runs
+  walked with learning off (`replay.frozen`, one batch): (learner batch, info, (walked,
+  walks) of the paper run's policies, of this run's)."""
+  ln, info = REAL_RUN(dataclasses.replace(CFG, target="frozen"), WHO, chunk_s=CHUNK_S)
+  twice = experiment.Learners(WHO.conditions, WHO.cond * 2, WHO.seeds * 2)
+  agents = jax.tree.map(lambda a, b: np.concatenate([a, b]), trained[0].agent, ln.agent)
+  walked, walks = replay.frozen(CFG, twice, agents)
+  n = len(WHO)
+  return ln, info, (walked[:n], walks[:n]), (walked[n:], walks[n:])
+
+
+def test_frozen_target_finishes_at_or_after_the_papers_count(trained, frozen_target):
+  paper, _, _ = trained
+  ln, info, (_, paper_walks), (_, walks) = frozen_target
+  ttt, ttf = np.asarray(ln.trials_to_target), np.asarray(ln.trials_to_frozen)
+  # The paper's count stays: the same learning trials up to the first that walks the target.
+  np.testing.assert_array_equal(ttt, paper.trials_to_target)
+  for k in range(len(WHO)):
+    np.testing.assert_array_equal(ln.curve[k, :ttt[k]], paper.curve[k, :ttt[k]])
+  assert np.all((ttf == 0) | (ttf >= ttt)) and np.all(ttt[ttf > 0] > 0), (ttt, ttf)
+  # The evaluation after the first walking trial decides: done there where the paper run's
+  # final policy (the same weights) walks, later or not within the limit where it falls.
+  reached = ttt > 0
+  np.testing.assert_array_equal((ttf == ttt)[reached], paper_walks[reached])
+  assert np.any(reached & ~paper_walks), "premise: a paper success whose frozen policy falls"
+  assert np.any(ttf > ttt), "premise: a learner that needed more trials under the frozen target"
+  # Done under this target means the final greedy policy walks; otherwise the limit was used up.
+  assert np.all(ln.done) and not info["stopped_early"]
+  np.testing.assert_array_equal(walks[ttf > 0], True)
+  np.testing.assert_array_equal(ln.trial[ttf == 0], CFG.max_trials)
+  for k in np.flatnonzero(ttf):
+    assert ln.trial[k] == ttf[k] and ln.curve[k, ttf[k] - 1] >= TARGET_S - 1e-3
+    # Evaluation trials are not learning trials: the curve holds the learning trials only.
+    assert np.all(np.isfinite(ln.curve[k, :ttf[k]])) and np.all(np.isnan(ln.curve[k, ttf[k]:]))
+
+
+def test_summary_records_the_frozen_policy(frozen_target):
+  ln, info, _, frozen = frozen_target
+  records = experiment.summary(dataclasses.replace(CFG, target="frozen"), WHO, ln, info["dt"], frozen)
+  for k, r in enumerate(records):
+    ttf = int(ln.trials_to_frozen[k])
+    assert r["trials_to_frozen"] == (ttf or None)
+    assert r["frozen_success"] == bool(frozen[1][k]) and r["frozen_walked_s"] == pytest.approx(frozen[0][k])
+    assert r["frozen_success"] == (r["frozen_walked_s"] >= TARGET_S - 1e-6)
 
 
 # --- refused before compiling -----------------------------------------------------------------

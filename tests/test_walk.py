@@ -73,6 +73,13 @@ def test_ankle_gain_reaches_the_physics():
     (["--ankle-gain", "-1"], "ankle_gain"),
     (["--ankle-gain", "nan"], "ankle-gain"),
     (["--duration", "-5"], "duration"),
+    (["--timestep", "0"], "timestep"),
+    # An option the mode does not use is refused, not ignored.
+    (["--engine", "c", "--video", "w.mp4"], "--video: the heuristic on --engine c records no time series"),
+    (["--engine", "c", "--plot-instance", "0"], "--plot-instance: the heuristic on --engine c"),
+    (["--step", "3"], "--step needs --checkpoint"),
+    (["--learners", "0"], "--learners needs --checkpoint"),
+    (["--video-seconds", "5"], "--video-seconds applies only with --video"),
 ])
 def test_bad_input_refused(tmp_path, capsys, argv, needle):
   out = tmp_path / "run"

@@ -1,0 +1,65 @@
+"""Saved learners replayed on C MuJoCo (float64 controller, state machine and CMAC lookup)
+against their MJX replay (float32), over the first two strides of the committed S1 run.
+
+The two engines' fast Newton solvers (1 iteration, 4 line searches) stop at different points
+where the solve is not converged: the cold start and each touch-down (tests/test_physics.py).
+Measured here (learners 0 and 3, 2026-12): qpos within 8.2e-5 up to the first touch-down at
+0.30 s; then 3.5e-3 (a foot's angle at the impact) and up to 1.5e-2 by the third stride start
+(0.78 s), the hip within 3.3e-4 m in x and 4e-4 m in z. Both choose the same actions at both
+stride starts, and learner 3 falls in both at 0.72 s.
+"""
+
+import pathlib
+
+import numpy as np
+import pytest
+
+from mjxbiped import replay
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+LEARNERS = [0, 3]  # 3's greedy policy falls in its second stride, 0's walks on
+DURATION = 0.76  # s: the first two strides (they begin at 0 and 0.39 s)
+FIRST_TOUCHDOWN = 0.30  # s: the swing time
+
+
+@pytest.fixture(scope="module")
+def both():
+  saved = replay.load(REPO / "results/learning/s1_cpu/checkpoints")
+  insts = replay.instances(saved, LEARNERS, [{}])
+  return {e: replay.evaluate(saved, LEARNERS, insts, DURATION, record_every=1, engine=e) for e in ("mjx", "c")}
+
+
+def stride_actions(rec, i):
+  """The action of each stride begun while alive: the first sample, then each single support
+  (paper states 5/6) after a hand-over (7/8)."""
+  s, p, alive = np.asarray(rec.state[i]), np.asarray(rec.param[i]), np.asarray(rec.alive[i])
+  starts = [0] + [j for j in range(1, len(s)) if s[j] in (5, 6) and s[j - 1] in (7, 8)]
+  return [float(p[j]) for j in starts if alive[j]]
+
+
+def test_c_replay_is_float64_c_mujoco(both):
+  (recs, rec) = both["c"]
+  assert all(r["engine"] == "c" for r in recs)
+  assert rec.qpos.dtype == np.float64 and rec.param.dtype == np.float64  # the controller's state too
+  assert both["mjx"][1].qpos.dtype == np.float32
+
+
+def test_c_replay_agrees_with_mjx_over_the_first_strides(both):
+  (rm, m), (rc, c) = both["mjx"], both["c"]
+  t = np.asarray(m.time[0], np.float64)
+  np.testing.assert_allclose(np.asarray(c.time[0])[:len(t)], t, atol=1e-5)  # MJX sums time in float32
+  for i, k in enumerate(LEARNERS):
+    alive = np.asarray(m.alive[i])[:c.qpos.shape[1]] & np.asarray(c.alive[i])
+    n = int(alive.sum())
+    assert n > 300, (k, n)  # both walk the first stride and into the second at least
+    dq = np.abs(np.asarray(c.qpos[i][:n]) - np.asarray(m.qpos[i][:n], np.float64))
+    first = t[:n] <= FIRST_TOUCHDOWN
+    assert dq[first].max() < 2e-4, (k, dq[first].max())
+    assert dq.max() < 3e-2, (k, dq.max())
+    assert dq[:, :2].max() < 1e-3, (k, dq[:, :2].max())  # the hip, m
+    assert stride_actions(c, i) == stride_actions(m, i), k
+    assert len(stride_actions(m, i)) == 2
+  # The fall of learner 3 in its second stride, in both, within a few steps of each other.
+  assert rm[1]["fell"] and rc[1]["fell"] and abs(rm[1]["walked_s"] - rc[1]["walked_s"]) < 0.01
+  assert not rm[0]["fell"] and not rc[0]["fell"]
+  assert rm[0]["walked_s"] == rc[0]["walked_s"] == pytest.approx(DURATION)
