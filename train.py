@@ -283,8 +283,12 @@ def main(argv=None):
         mean_speed_mps=float(np.mean([records[k]["mean_speed_mps"] for k in ks if records[k]["success"]] or [np.nan])),
         frozen_success=float(np.mean([records[k]["frozen_success"] for k in ks])), learners=ks)
     if cfg.target == "frozen":  # the same statistics of the trials to a walking frozen policy
-      by_cond[condition_label(inst, swept)]["frozen_target"] = stats.describe(
-          [records[k]["trials_to_frozen"] for k in ks], cfg.max_trials, within=90)
+      extra = [records[k]["trials_to_frozen"] - records[k]["trials_to_target"] for k in ks
+               if records[k]["trials_to_frozen"] is not None]
+      by_cond[condition_label(inst, swept)]["frozen_target"] = dict(
+          **stats.describe([records[k]["trials_to_frozen"] for k in ks], cfg.max_trials, within=90),
+          extra_trials_median=float(np.median(extra)) if extra else None,
+          extra_trials_mean=float(np.mean(extra)) if extra else None)
   experiment.write_json(out / "stats.json", dict(run=info, conditions=by_cond))
   ph = info["phases"]
   print(f"done in {info['wall_s']:.0f} s wall (main batch {ph['main']['wall_s']:.0f} s, CPU tail {ph['tail']['wall_s']:.0f} s; "
@@ -296,7 +300,8 @@ def main(argv=None):
           f"trials (censored at {cfg.max_trials} + 1); frozen policy walks {cfg.target_s:g} s: {s['frozen_success']:.0%}")
     if "frozen_target" in s:
       f = s["frozen_target"]
-      print(f"  {'':30s} frozen target: {f['success']:.0%}  median {f['median']:g}  p90 {f['p90']:g} trials")
+      print(f"  {'':30s} frozen target: {f['success']:.0%}  median {f['median']:g}  p90 {f['p90']:g} trials; "
+            f"extra trials over the paper's count: mean {f['extra_trials_mean']}, median {f['extra_trials_median']}")
 
   if all(len(swept.get(n, ())) > 1 for n in ("mass_scale", "length_scale")):
     grid_plots(out, records, swept, cfg)

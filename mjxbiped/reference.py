@@ -127,7 +127,8 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
   n_steps = int(round(duration / dt))
   every = min(record_every, n_steps)
   stack = lambda trees: jax.tree.map(lambda *xs: np.stack([np.asarray(x, np.float64) for x in xs]), *trees)
-  with jax.enable_x64(True):
+  # float64 on the host's CPU (on a GPU machine too): one small call per physics step.
+  with jax.enable_x64(True), jax.default_device(jax.local_devices(backend="cpu")[0]):
     task = ctl.Task(*(np.asarray([float(getattr(i, f)) for i in insts]) for f in ctl.Task._fields))
     fixed = _wide((stack([robots.geometry(p, xp=np) for p in ps]), stack([i.gains() for i in insts]), task,
                    rollout.Bounds(*(np.full(n, v) for v in bounds)), pparams))

@@ -3,7 +3,8 @@
 A checkpoint's fingerprint rebuilds the run's config and learners; the CMAC of each chosen
 learner then drives `rollout.simulate` greedily (ε = 0, ties to the first action) for every
 variant, all in one batch: evaluation instance = (learner, variant); or the same controller
-and CMAC in float64 on C MuJoCo (`reference.walk_batch`). `frozen` walks a finished run's learners so.
+and CMAC in float64 on C MuJoCo (`reference.walk_batch`). `frozen` walks the final policies of
+a finished run's learners, learning off.
 """
 
 from __future__ import annotations
@@ -136,17 +137,18 @@ def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instanc
   per = len(insts) // len(learners)
   rows = np.repeat(np.asarray(learners), per)
   states = jax.tree.map(lambda x: np.asarray(x)[rows], saved.agents)
+  dt = saved.cfg.timestep if timestep is None else timestep
   if engine == "mjx":
-    metrics, rec, walked = walk_mjx(saved.cfg, states, insts, duration, record_every, timestep)
+    metrics, rec, seconds = walk_mjx(saved.cfg, states, insts, duration, record_every, dt)
   else:
-    metrics, rec, walked = reference.walk_batch(saved.cfg.impl.action, greedy(saved.cfg, jnp.float64), states, insts,
-                                                saved.cfg.impl.bounds, duration, record_every, timestep)
+    metrics, rec, seconds = reference.walk_batch(saved.cfg.impl.action, greedy(saved.cfg, jnp.float64), states, insts,
+                                                 saved.cfg.impl.bounds, duration, record_every, dt)
   records = []
   for i, (k, inst) in enumerate(zip(rows, insts)):
     r = dict(learner=int(k), seed=saved.who.seeds[k], **dataclasses.asdict(inst))
     r.update({key: (bool(v[i]) if v.dtype == bool else int(v[i]) if key == "steps" else float(v[i]))
               for key, v in metrics.items()})
-    r.update(duration_s=walked, engine=engine, timestep=saved.cfg.timestep if timestep is None else timestep)
+    r.update(duration_s=seconds, engine=engine, timestep=dt)
     records.append(r)
   return records, rec
 

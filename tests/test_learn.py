@@ -280,6 +280,7 @@ def no_compile(monkeypatch):
     (dict(epsilon=-0.1), "epsilon"),
     (dict(stride_log=-1), "stride_log"),
     (dict(offsets="grid"), "offsets"),
+    (dict(target="first"), "target"),
     (dict(cmac=learn.CmacLayout(n_tilings=0)), "n_tilings"),
     (dict(cmac=learn.CmacLayout(action_tile=0)), "action_tile"),
     (dict(cmac=learn.CmacLayout(action_tile=(6, 0))), "action_tile"),
@@ -439,3 +440,8 @@ def test_config_round_trips_through_json():
   back = learn.Config.from_dict(json.loads(json.dumps(dataclasses.asdict(cfg))))
   assert back == cfg and hash(back.spec()) == hash(cfg.spec())
   assert back.spec().action_tile == (6, 21)
+  frozen = dataclasses.replace(cfg, target="frozen")
+  assert learn.Config.from_dict(json.loads(json.dumps(dataclasses.asdict(frozen)))) == frozen
+  # Saved before the target was an option: the paper's.
+  old = {k: v for k, v in dataclasses.asdict(frozen).items() if k != "target"}
+  assert learn.Config.from_dict(old) == cfg and cfg.target == "paper"
