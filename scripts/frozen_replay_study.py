@@ -123,9 +123,16 @@ def main(argv=None):
                  same_outcome_c_vs_mjx=same, learners_with_different_actions=len(diffs),
                  first_different_stride_median=float(np.median(diffs)) if diffs else None)
   run_dir = pathlib.Path(args.checkpoint).resolve().parent
-  if (run_dir / "summary.json").is_file():  # the run's own count: reached the target in training
-    recs = json.loads((run_dir / "summary.json").read_text())
-    summary["paper_success_fraction"] = float(np.mean([recs[k]["success"] for k in learners]))
+  if (run_dir / "summary.json").is_file():  # the run's own counts, from training
+    recs = [r for r in json.loads((run_dir / "summary.json").read_text()) if r["learner"] in learners]
+    summary["paper_success_fraction"] = float(np.mean([r["success"] for r in recs]))
+    if "trials_to_frozen" in recs[0]:  # under the frozen target
+      ttt = [(r["trials_to_target"], r["trials_to_frozen"]) for r in recs]
+      extra = [f - t for t, f in ttt if f is not None]
+      summary.update(frozen_target_success_fraction=float(np.mean([f is not None for _, f in ttt])),
+                     first_success_policy_walks_fraction=float(np.mean([f == t for t, f in ttt if t is not None])),
+                     extra_trials_mean=float(np.mean(extra)) if extra else None,
+                     extra_trials_median=float(np.median(extra)) if extra else None)
   k_plot = args.plot_learner
   if k_plot is None:  # the first learner that walks in one engine and falls in the other, else 0
     k_plot = next((r["learner"] for r in rows if (r["walked_s"]["mjx"] >= args.duration) != (r["walked_s"]["c"] >= args.duration)),
@@ -148,6 +155,10 @@ def main(argv=None):
            + (f" (median first differing stride {summary['first_different_stride_median']:g})" if diffs else "")]
   if "paper_success_fraction" in summary:
     lines.append(f"reached the target in training (paper's count): {summary['paper_success_fraction']:.1%}")
+  if "frozen_target_success_fraction" in summary:
+    lines.append(f"done under the frozen target: {summary['frozen_target_success_fraction']:.1%}; policy right after "
+                 f"the first success walks: {summary['first_success_policy_walks_fraction']:.1%}; extra trials over "
+                 f"the paper's count: mean {summary['extra_trials_mean']}, median {summary['extra_trials_median']}")
   (out / "table.md").write_text("\n".join(lines) + "\n")
   print("\n".join(lines))
   print(f"results in {out}")

@@ -7,7 +7,10 @@ Measured here (learners 0 and 3, 2026-12): qpos within 8.2e-5 up to the first to
 0.30 s; then 3.5e-3 (a foot's angle at the impact) and up to 1.5e-2 by the third stride start
 (0.78 s), the hip within 2.1e-3 m in x and 4e-4 m in z (asserted: 2e-4 up to the touch-down;
 3e-2 and the hip 5e-3 m over both strides). Both choose the same actions at both
-stride starts, and learner 3 falls in both at 0.72 s.
+stride starts, and learner 3 falls in both at 0.72 s. Not every learner agrees so long: the
+CMAC's greedy choice jumps at tile edges, and over the 64 learners the first stride whose
+actions differ is the second for 8 of them, the seventh at the median
+(results/learning/frozen_replay_study/s1_cpu), while 63 of 64 walk 100 s or fall in both.
 """
 
 import json
