@@ -38,7 +38,8 @@ def strides(rec, i):
 
 
 def first_difference(a, b, tol=1e-6):
-  """Index of the first stride whose actions differ (or where one walk ends), else None."""
+  """Index (0: the first) of the first stride whose actions differ (or where one walk ends),
+  else None."""
   for j, ((_, u), (_, v)) in enumerate(zip(a, b)):
     if abs(u - v) > tol:
       return j
@@ -111,7 +112,7 @@ def main(argv=None):
     j = first_difference(sm, sc)
     row = dict(learner=k, seed=saved.who.seeds[k], walked_s=dict(mjx=rm[i]["walked_s"], c=rc[i]["walked_s"],
                                                                  mjx_half_dt=rh[i]["walked_s"]),
-               strides=dict(mjx=len(sm), c=len(sc)), first_different_stride=j)
+               strides=dict(mjx=len(sm), c=len(sc)), first_different_stride=None if j is None else j + 1)  # 1: the first
     if j is not None:
       row.update(first_difference_time_s=dict(mjx=sm[j][0] if j < len(sm) else None, c=sc[j][0] if j < len(sc) else None),
                  actions_there=dict(mjx=sm[j][1] if j < len(sm) else None, c=sc[j][1] if j < len(sc) else None))
@@ -152,7 +153,8 @@ def main(argv=None):
            f"| MJX float32 | {dt / 2:g} | {walks['mjx_half_dt']:.1%} |", "",
            f"{len(learners)} learners of {args.checkpoint} (step {saved.step}); same outcome C vs MJX: {same:.1%}; "
            f"learners whose C and MJX actions differ within the walk: {len(diffs)}"
-           + (f" (median first differing stride {summary['first_different_stride_median']:g})" if diffs else "")]
+           + (f" (the first differing stride: number {summary['first_different_stride_median']:g} at the median, "
+              f"1 being the first)" if diffs else "")]
   if "paper_success_fraction" in summary:
     lines.append(f"reached the target in training (paper's count): {summary['paper_success_fraction']:.1%}")
   if "frozen_target_success_fraction" in summary:
