@@ -32,12 +32,11 @@ import sys
 from importlib import metadata
 
 import jax
-from mujoco import mjx
 
-from mujoco.mjx._src.types import DisableBit
-
-import throughput  # bench/throughput.py: the same loops, timed the same way
+import throughput  # bench/throughput.py: the same loops, timed the same way (imports mjxbiped first)
 from mjxbiped import learn, walk
+from mujoco import mjx
+from mujoco.mjx._src.types import DisableBit
 
 # Scopes a kernel is attributed to, innermost first: the first that its op name contains.
 SCOPES = ("solve", "fwd_position", "fwd_velocity", "fwd_actuation", "fwd_acceleration", "euler",

@@ -13,6 +13,10 @@ with device, versions, options and command; refuses to overwrite without --overw
 
   python bench/throughput.py --batch 1,64,256 --steps 200             # CPU
   python bench/throughput.py --batch 1024,4096,16384,65536 --steps 500  # GPU
+  python bench/throughput.py --cpu-devices 16 --batch 1,4,16,64 --kinds learn  # a CPU tail
+
+With --cpu-devices N the batch is split over the first min(batch, N) of N JAX CPU devices,
+as a run's tail splits its last learners over the host's cores.
 """
 
 from __future__ import annotations
@@ -28,10 +32,10 @@ import time
 from importlib import metadata
 
 import jax
-from mujoco import mjx
 
-from mjxbiped import controller as ctl
-from mjxbiped import learn, policies, rollout, walk
+from mjxbiped import controller as ctl  # first: silences MJX's lines about warp
+from mjxbiped import learn, policies, rollout, sharding, walk
+from mujoco import mjx
 from mjxbiped.robots import model_axes
 
 KINDS = ("raw", "walk", "learn")
@@ -98,8 +102,12 @@ def main():
   ap.add_argument("--repeats", type=int, default=3)
   ap.add_argument("--kinds", default=",".join(KINDS), help=f"comma list of {', '.join(KINDS)}")
   ap.add_argument("--out", default=None, help="JSON file (default bench/results/throughput_<platform>.json)")
+  ap.add_argument("--cpu-devices", type=int, default=0, help="split each batch over this many CPU devices")
   ap.add_argument("--overwrite", action="store_true")
   args = ap.parse_args()
+  if args.cpu_devices:
+    jax.config.update("jax_platforms", "cpu")
+    jax.config.update("jax_num_cpu_devices", args.cpu_devices)
   batches = sorted({int(b) for b in args.batch.split(",")})
   kinds = args.kinds.split(",")
   if any(k not in KINDS for k in kinds) or any(b < 1 for b in batches) or args.steps < 1:
@@ -112,8 +120,12 @@ def main():
   rows = []
   print(f"device {dev.device_kind} ({dev.platform}); {args.steps} steps a call, best of {args.repeats}")
   for b in batches:
-    res = measure(jobs(b, args.steps, kinds), b, args.steps, args.repeats)
-    row = dict(batch=b, **res)
+    fns = jobs(b, args.steps, kinds)
+    if args.cpu_devices:
+      mesh = sharding.cpu_mesh(min(b, args.cpu_devices))
+      fns = {k: (fn, sharding.put(a, mesh)) for k, (fn, a) in fns.items()}
+    res = measure(fns, b, args.steps, args.repeats)
+    row = dict(batch=b, devices=min(b, args.cpu_devices) if args.cpu_devices else 1, **res)
     for k in ("walk", "learn"):
       if k in res and "raw" in res:
         row[f"{k}_over_raw"] = res[k]["steps_per_s"] / res["raw"]["steps_per_s"]

@@ -149,7 +149,7 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     full = _to_host(ln)
     args, ln = shr.inputs(full_inputs), _from_host(shr.learners(full))
   for size in shr.sizes_ahead(len(who)):  # the tail's programs compile while the main batch runs
-    advance.ahead(shrinking.abstract((*full_inputs, ln), size, tail))
+    advance.ahead(shrinking.abstract((*full_inputs, ln), size, shr.tail_mesh(size)))
   first = chunks
   t0 = time.perf_counter()
   phases = {shrinking.MAIN: dict(chunks=0, wall_s=0.0, steps=0), shrinking.TAIL: dict(chunks=0, wall_s=0.0, steps=0)}

@@ -6,11 +6,13 @@ size: the power of two at or above their count, not below `min_batch`, padded to
 with copies of the last. Each new size compiles once.
 
 With a `tail` mesh (the host's CPU devices, while the batch runs on a GPU), the learners move
-there as soon as they fit `tail_per_device` per device, and shrink on as the per-device
-batch quarters (one learner per device at the end). A GPU step costs about its kernel count
-times the launch latency whatever the batch, while one CPU core steps a few learners in a
-fraction of that, so the few slowest learners, which set a sweep's wall time, finish sooner
-there. Their programs compile in the background as soon as the run starts.
+there as soon as they fit `tail_per_device` per device, and shrink on as the batch quarters:
+first per device, then over fewer devices, one learner each, down to the last learner on one.
+A GPU step costs about its kernel count times the launch latency whatever the batch, while
+one CPU core steps a few learners in a fraction of that, and one learner fastest (a process
+stepping many devices at once shares the host's cores and memory), so the few slowest
+learners, which set a sweep's wall time, finish sooner there. Their programs compile in the
+background as soon as the run starts.
 
 The whole batch stays on the host (numpy) while shrunk; `merged` is the whole batch with the
 running learners written back. Learners never interact, but XLA computes a learner's floats
@@ -66,10 +68,16 @@ class Shrinker:
 
   @property
   def current_mesh(self) -> Mesh:
-    return self.tail if self.where == TAIL else self.mesh
+    return self.tail_mesh(len(self.rows)) if self.where == TAIL else self.mesh
+
+  def tail_mesh(self, size: int) -> Mesh:
+    """The tail's first devices that a batch of `size` runs on (one learner each, or all)."""
+    k = min(size, self.tail.size)
+    return self.tail if k == self.tail.size else Mesh(self.tail.devices[:k], self.tail.axis_names)
 
   def _tail_size(self, n: int) -> int:
-    return pow2(-(-n // self.tail.size)) * self.tail.size
+    d = self.tail.size
+    return pow2(-(-n // d)) * d if n > d else min(pow2(n), d)
 
   def target(self, n_live: int, size: int) -> tuple[int, str] | None:
     """(batch size, where) to move `n_live` running learners to from a batch of `size`, or
@@ -86,7 +94,7 @@ class Shrinker:
       return []
     top = self._tail_size(min(n, self.tail_per_device * self.tail.size))
     out = [top]
-    while out[-1] // 4 >= self.tail.size:
+    while out[-1] >= 4:
       out.append(self._tail_size(out[-1] // 4))
     return out
 

@@ -177,9 +177,9 @@ np.savez(sys.argv[1], moved=np.asarray([e[:3] for e in info["tail"]["moved"]]), 
 
 def test_tail_on_cpu_devices(whole, tmp_path):
   """Once 3 learners run (after chunk 12) they fit 2 per device on the two tail devices
-  (a batch of 4, one row padding) and finish there: their trials as in the whole batch
-  (floats to a tolerance), and a run killed on the tail resumes there to the same results,
-  bit for bit."""
+  (a batch of 4, one row padding), and the last (after chunk 16) runs alone on one: their
+  trials as in the whole batch (floats to a tolerance), and a run killed on the tail resumes
+  there, takes the same batches, and ends with the same results, bit for bit."""
   env = {**os.environ, "JAX_PLATFORMS": "cpu"}
   here = pathlib.Path(__file__).parent
   r = subprocess.run([sys.executable, "-c", TAIL, str(tmp_path / "tail.npz"), str(tmp_path)], capture_output=True,
@@ -187,8 +187,8 @@ def test_tail_on_cpu_devices(whole, tmp_path):
                      cwd=here.parent)
   assert r.returncode == 0, r.stderr[-3000:]
   got = np.load(tmp_path / "tail.npz")
-  assert got["moved"].tolist() == [[12, 4, 3]] and int(got["tail_chunks"]) == int(got["chunks"]) - 12
-  assert int(got["saved"]) == 14 and int(got["first"]) == 14 and got["moved2"].tolist() == [[14, 4, 3]]
+  assert got["moved"].tolist() == [[12, 4, 3], [16, 1, 1]] and int(got["tail_chunks"]) == int(got["chunks"]) - 12
+  assert int(got["saved"]) == 14 and int(got["first"]) == 14 and got["moved2"].tolist() == [[14, 4, 3], [16, 1, 1]]
   assert int(got["chunks2"]) == int(got["chunks"])
   full = results(whole[0])
   assert_close({n: [got[f"{n}.{i}"] for i in range(len(full[n]))] for n in full}, full)

@@ -29,7 +29,8 @@ def test_main_mesh_quarters():
 
 def test_tail_takes_what_fits():
   """With a tail of 16 devices, 4 per device: the batch moves as soon as 64 or fewer run,
-  whatever the quarter rule says, then quarters on (to one learner per device)."""
+  whatever the quarter rule says, then quarters on: to one learner per device, then over
+  fewer devices, down to the last learner on one."""
   tail = Mesh(np.asarray(jax.devices()[:1] * 16), ("learners",))
   s = shrinking.Shrinker(mesh(), min_batch=4096, tail=tail, tail_per_device=4)
   assert s.target(65, 1024) is None
@@ -40,8 +41,15 @@ def test_tail_takes_what_fits():
   assert s.where == "tail" and s.real == 40 and len(s.rows) == 64 and (s.rows[40:] == 39).all()
   assert s.target(17, 64) is None  # 32 > 64 / 4
   assert s.target(16, 64) == (16, "tail")
-  assert s.sizes_ahead(1024) == [64, 16]
-  assert s.sizes_ahead(20) == [32]
+  s.take(np.arange(16), 16, "tail", chunk=8)
+  assert s.current_mesh.size == 16
+  assert s.target(5, 16) is None  # 8 > 16 / 4
+  assert s.target(4, 16) == (4, "tail")
+  s.take(np.arange(3), 4, "tail", chunk=9)
+  assert s.current_mesh.size == 4 and s.current_mesh.devices.tolist() == tail.devices[:4].tolist()
+  assert s.target(2, 4) is None and s.target(1, 4) == (1, "tail")
+  assert s.sizes_ahead(1024) == [64, 16, 4, 1]
+  assert s.sizes_ahead(20) == [32, 8, 2]
   assert shrinking.Shrinker(mesh(), 16).sizes_ahead(1024) == []
 
 
