@@ -50,7 +50,7 @@ class Gains(NamedTuple):
 # B_a (the paper gives none): 640 N s for both robots, where the clip of eq. 5–6 takes over at
 # a speed error of 0.01 m/s (SF) / 0.03 m/s (M2). A first probe's value, 20, clips only at
 # 0.33 / 0.92 m/s; raising it made every learning row faster and let S1 learn T_s 0.5 at all
-# (results/learning/ankle_gain_exploration.json). The walking core was tuned under 20.
+# (results/explorations/ankle_gain_exploration.json). The walking core was tuned under 20.
 GAINS = {
     "spring_flamingo": Gains(
         k_z=2000.0, b_z=200.0, k_pitch=300.0, b_pitch=30.0, k_swing=600.0, b_swing=20.0,

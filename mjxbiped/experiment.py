@@ -268,14 +268,14 @@ PRESETS = {
     # S2: action tiles 6 and 21 swing times wide on alternate tilings, so a failure also lowers
     # the half of the action set around the failed swing time at that state (medians SF 42.5,
     # M2 34 over 64 seeds each, H100, against 71 and 28 with 6 everywhere; 41 wide left 2 of 64
-    # SF learners repeating one failing trial; results/learning/s2_cmac_exploration.json).
+    # SF learners repeating one failing trial; results/explorations/s2_cmac_exploration.json).
     # 300 trials: at 100 and B_a 20, a quarter to a half of the SF learners were still censored.
     "s2_sf": dict(implementation="s2", robot="spring_flamingo", step_length="0.3", num_seeds=64, max_trials=300,
                   **FINE_CMAC, action_tile="6,21"),
     "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=300,
                   **FINE_CMAC, action_tile="6,21"),
     # S3: the fine layout with 9 actions (0.18 s of T_s) along the action axis, the fastest of the
-    # layouts and step sizes tried on seeds 0-7 (results/learning/s3_reward_exploration.json).
+    # layouts and step sizes tried on seeds 0-7 (results/explorations/s3_reward_exploration.json).
     "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100,
                   **FINE_CMAC, action_tile=9),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.

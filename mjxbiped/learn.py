@@ -72,7 +72,7 @@ class Config:
   alpha: float = 1.0
   epsilon: float = 0.0
   # How the seed draws the tiling offsets (agent.OFFSETS). Lattice: at T_s 0.5 the median fell
-  # from 64 to 54 trials over 256 seeds (results/learning/s1_swing_cmac_exploration.json).
+  # from 64 to 54 trials over 256 seeds (results/explorations/s1_swing_cmac_exploration.json).
   offsets: str = "lattice"
   stride_log: int = 1024  # strides logged per learner (trial, time, action, ẋ⁺) for Fig. 6 ...
   stride_log_window: float = 20.0  # ... from the first seconds of each trial only

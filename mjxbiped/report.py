@@ -1,6 +1,6 @@
 """The paper's results (§VI) reproduced by one command, and the report that states them.
 
-  python -m mjxbiped.report run --out results/paper --first-seed 50000   # every experiment
+  python -m mjxbiped.report run --out results/paper                      # every experiment
   python -m mjxbiped.report render results/paper                         # REPORT.md again
 
 `run` runs each experiment's train.py preset in its own process (one folder per experiment,
@@ -261,8 +261,8 @@ def main(argv=None):
   sub = ap.add_subparsers(dest="cmd", required=True)
   r = sub.add_parser("run", help="run the experiments, then render")
   r.add_argument("--out", type=pathlib.Path, required=True)
-  r.add_argument("--first-seed", type=int, default=50000,
-                 help="first seed of every experiment (default 50000: seeds no layout search used)")
+  r.add_argument("--first-seed", type=int, default=60000,
+                 help="first seed of every experiment (default 60000: seeds no search or check has used)")
   r.add_argument("--only", default=None, help=f"comma list of experiments (default all: {', '.join(BY_NAME)})")
   r.add_argument("--overwrite", action="store_true", help="run again experiments already in --out")
   r.add_argument("--commit", default=None, help="the commit to record (default: git's HEAD, if a checkout)")

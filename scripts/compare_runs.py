@@ -1,7 +1,7 @@
 """Compares trials-to-target of two training runs: a one-sided Mann–Whitney U test (run A
 slower than run B, censored at limit + 1) and a plot of both learning curves.
 
-  python scripts/compare_runs.py results/learning/s1_limp_cpu results/learning/s1 --out results/learning/ankle
+  python scripts/compare_runs.py results/paper/s1_limp results/paper/s1 --out /tmp/ankle
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ from standing is poor). Every policy walks one instance, all in one batch; the J
 per swing time, how many walked the whole duration and the best ten.
 
   python scripts/lip_grid.py --swing-time 0.4,0.45,0.5 --initial-speed 0 --duration 20 \
-      --out results/walking/lip_grid_swing_time.json
+      --out results/explorations/lip_grid_swing_time.json
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ worst; no learning, no function approximation. `--timing` says which ẋ′ rewa
 learner's) or `own` (the crossing in the action's own stride, over the previous action's
 foot: an earlier learner's). The JSON records the walk and the actions chosen.
 
-  python scripts/myopic_oracle.py --timing next,own --duration 20 --out results/walking/s3_myopic_oracle.json
+  python scripts/myopic_oracle.py --timing next,own --duration 20 --out results/explorations/s3_myopic_oracle.json
 """
 
 from __future__ import annotations
