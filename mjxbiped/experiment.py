@@ -103,7 +103,7 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
         progress: Callable[[dict], None] | None = None, max_wall_s: float | None = None,
         checkpoints: checkpoint.Checkpoints | None = None, checkpoint_every: int = 0, resume: bool = False,
         devices: int | None = None, min_batch: int | None = None, tail_devices: int | None = None,
-        tail_per_device: int = 4):
+        tail_per_device: int = 1):
   """Runs every learner to its target or trial limit (or until `max_wall_s` has passed, when
   `info["stopped_early"]` says so), sharded over all devices (or the first `devices`). With
   `checkpoints`, saves the batch every `checkpoint_every` chunks (0: only at the end) and at

@@ -54,7 +54,7 @@ class Shrinker:
   mesh: Mesh
   min_batch: int
   tail: Mesh | None = None
-  tail_per_device: int = 4
+  tail_per_device: int = 1
   rows: np.ndarray | None = None  # learners of the whole batch held (the first `real` distinct)
   real: int = 0
   where: str = MAIN
