@@ -53,8 +53,8 @@ def parser(suppress: bool = False):
                        "CPU device each) once they fit --tail-per-device per core; 0: never (default: every "
                        "core when the run is on a GPU)")
   ap.add_argument("--tail-per-device", type=int, default=1,
-                  help="learners per CPU device when the tail moves there (1: 16 cores step 16 learners at a third of a
-                       GPU step; 4 per core cost as much as the GPU)")
+                  help="learners per CPU device when the tail moves there (1: 16 cores step 16 learners at a third "
+                       "of a GPU step; 4 per core cost as much as the GPU)")
   ap.add_argument("--distributed", action="store_true",
                   help="join a multi-host run (jax.distributed.initialize; see README)")
   ap.add_argument("--coordinator", default=None, help="with --distributed: host:port of process 0")

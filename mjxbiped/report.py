@@ -223,10 +223,22 @@ def render(out: pathlib.Path) -> pathlib.Path:
     else:
       got, met = "needs " + ", ".join(n for n in needs if n not in runs), "–"
     lines.append(f"| [{e.name}](#{e.name}) ({e.where}) | {e.paper} | {e.criterion} | {got} | {met} |")
-  total = sum(log[n]["process_wall_s"] for n in runs if n in log)
-  devices = sorted({runs[n]["config"]["device"] for n in runs})
-  lines += ["", f"All runs together: {total / 60:.1f} min of process wall on {', '.join(devices)}"
-            " (start-up and compiles included)." if log else "", ""]
+  gaits = [(n, label, c) for n in ("s2", "s3_m2") if n in runs for label, c in _conditions(runs[n]).items()]
+  if gaits:
+    got = "; ".join(f"{n} {label}: " + ", ".join(_fmt(v, ".3f") for v in _gait(
+        [r for r in runs[n]["summary"] if r["learner"] in set(c["learners"])])) for n, label, c in gaits)
+    lines.append("| gait after learning (§VI.B–C, Figs. 10, 13) | mean speed close to the desired 0.7 m/s, hip height "
+                 f"near the desired (SF 0.74 m, M2 0.84 m) | speed (m/s), hip height (m), step length (m), medians | {got} | – |")
+  walls = {}
+  for n in runs:
+    if n in log:
+      dev = runs[n]["config"]["device"]
+      walls[dev] = walls.get(dev, 0.0) + log[n]["process_wall_s"]
+  if walls:
+    lines += ["", "Process wall of the runs, start-up and compiles included: " + "; ".join(
+        f"{w / 60:.1f} min on {dev} ({', '.join(n for n in runs if n in log and runs[n]['config']['device'] == dev)})"
+        for dev, w in walls.items()) + "."]
+  lines.append("")
   for e in EXPERIMENTS:
     if e.name not in runs:
       continue
