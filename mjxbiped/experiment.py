@@ -103,7 +103,7 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
         progress: Callable[[dict], None] | None = None, max_wall_s: float | None = None,
         checkpoints: checkpoint.Checkpoints | None = None, checkpoint_every: int = 0, resume: bool = False,
         devices: int | None = None, min_batch: int | None = None, tail_devices: int | None = None,
-        tail_per_device: int = 4):
+        tail_per_device: int = 1):
   """Runs every learner to its target or trial limit (or until `max_wall_s` has passed, when
   `info["stopped_early"]` says so), sharded over all devices (or the first `devices`). With
   `checkpoints`, saves the batch every `checkpoint_every` chunks (0: only at the end) and at
@@ -149,7 +149,7 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
     full = _to_host(ln)
     args, ln = shr.inputs(full_inputs), _from_host(shr.learners(full))
   for size in shr.sizes_ahead(len(who)):  # the tail's programs compile while the main batch runs
-    advance.ahead(shrinking.abstract((*full_inputs, ln), size, tail))
+    advance.ahead(shrinking.abstract((*full_inputs, ln), size, shr.tail_mesh(size)))
   first = chunks
   t0 = time.perf_counter()
   phases = {shrinking.MAIN: dict(chunks=0, wall_s=0.0, steps=0), shrinking.TAIL: dict(chunks=0, wall_s=0.0, steps=0)}
@@ -275,14 +275,14 @@ PRESETS = {
     # S2: action tiles 6 and 21 swing times wide on alternate tilings, so a failure also lowers
     # the half of the action set around the failed swing time at that state (medians SF 42.5,
     # M2 34 over 64 seeds each, H100, against 71 and 28 with 6 everywhere; 41 wide left 2 of 64
-    # SF learners repeating one failing trial; results/learning/s2_cmac_exploration.json).
+    # SF learners repeating one failing trial; results/explorations/s2_cmac_exploration.json).
     # 300 trials: at 100 and B_a 20, a quarter to a half of the SF learners were still censored.
     "s2_sf": dict(implementation="s2", robot="spring_flamingo", step_length="0.3", num_seeds=64, max_trials=300,
                   **FINE_CMAC, action_tile="6,21"),
     "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=300,
                   **FINE_CMAC, action_tile="6,21"),
     # S3: the fine layout with 9 actions (0.18 s of T_s) along the action axis, the fastest of the
-    # layouts and step sizes tried on seeds 0-7 (results/learning/s3_reward_exploration.json).
+    # layouts and step sizes tried on seeds 0-7 (results/explorations/s3_reward_exploration.json).
     "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100,
                   **FINE_CMAC, action_tile=9),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.
