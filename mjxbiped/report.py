@@ -141,6 +141,7 @@ def run(out: pathlib.Path, experiments, first_seed: int, extra: list[str], overw
   out = out.resolve()  # train.py runs in the repository's root
   shown = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out  # as the commands are recorded
   log = json.loads((out / RUNS).read_text()) if (out / RUNS).exists() else {}
+  commit_id = commit_id or commit()  # the code the runs start from
   for e in experiments:
     cmd = ["train.py", "--preset", e.preset, *e.options, "--first-seed", str(first_seed), "--out",
            str(shown / e.name), *(["--overwrite"] if overwrite else []), *extra]
@@ -152,7 +153,7 @@ def run(out: pathlib.Path, experiments, first_seed: int, extra: list[str], overw
     if proc.returncode:
       raise SystemExit(f"report: {e.name} failed (exit {proc.returncode}); the runs before it are in {out}")
     log[e.name] = dict(command="python " + shlex.join([c for c in cmd if c != "--overwrite"]), process_wall_s=wall,
-                       started=started, commit=commit_id or commit())
+                       started=started, commit=commit_id)
     (out / RUNS).write_text(json.dumps(log, indent=1))
   render(out)
 

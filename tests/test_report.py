@@ -84,3 +84,12 @@ def test_existing_runs_kept(copy):
   assert (copy / "s1" / "summary.json").read_bytes() == before
   with pytest.raises(SystemExit, match="no experiment folder"):
     report.main(["render", str(copy / "s1")])
+
+
+def test_committed_report_renders_from_its_folders(tmp_path):
+  """results/paper/REPORT.md is what its run folders say."""
+  paper = pathlib.Path(__file__).parent.parent / "results" / "paper"
+  out = tmp_path / "paper"
+  shutil.copytree(paper, out, ignore=shutil.ignore_patterns("checkpoints"))
+  report.render(out)
+  assert (out / "REPORT.md").read_bytes() == (paper / "REPORT.md").read_bytes()
