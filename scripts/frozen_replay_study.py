@@ -7,8 +7,8 @@ Per learner: the time walked in each, and where C and MJX first choose different
 (stride, time, the two actions). Writes DIR/study.json, DIR/table.md and DIR/gait.png (one
 learner's hip height, hip speed and actions in both engines, overlaid).
 
-  python scripts/frozen_replay_study.py --checkpoint results/learning/s1_cpu/checkpoints \\
-      --out results/learning/frozen_replay_study/s1_cpu
+  python scripts/frozen_replay_study.py --checkpoint tests/fixtures/s1_b20_run/checkpoints \\
+      --out results/frozen_replay/s1_cpu
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ Measured here (learners 0 and 3, 2026-12): qpos within 8.2e-5 up to the first to
 stride starts, and learner 3 falls in both at 0.72 s. Not every learner agrees so long: the
 CMAC's greedy choice jumps at tile edges, and over the 64 learners the first stride whose
 actions differ is the second for 8 of them, the seventh at the median
-(results/learning/frozen_replay_study/s1_cpu), while 63 of 64 walk 100 s or fall in both.
+(results/frozen_replay/s1_cpu), while 63 of 64 walk 100 s or fall in both.
 """
 
 import json
@@ -29,7 +29,7 @@ FIRST_TOUCHDOWN = 0.30  # s: the swing time
 
 @pytest.fixture(scope="module")
 def both():
-  saved = replay.load(REPO / "results/learning/s1_cpu/checkpoints")
+  saved = replay.load(REPO / "tests/fixtures/s1_b20_run/checkpoints")
   insts = replay.instances(saved, LEARNERS, [{}])
   return {e: replay.evaluate(saved, LEARNERS, insts, DURATION, record_every=1, engine=e) for e in ("mjx", "c")}
 
@@ -75,7 +75,7 @@ def test_eval_engine_c_replays_on_c_mujoco(tmp_path):
   --timestep where given, and draws the C walk."""
   import eval as eval_cli
   out = tmp_path / "e"
-  eval_cli.main(["--checkpoint", str(REPO / "results/learning/s1_cpu/checkpoints"), "--learners", "3",
+  eval_cli.main(["--checkpoint", str(REPO / "tests/fixtures/s1_b20_run/checkpoints"), "--learners", "3",
                  "--duration", "1", "--engine", "c", "--timestep", "0.001", "--out", str(out)])
   (r,) = json.loads((out / "metrics.json").read_text())
   assert (r["learner"], r["engine"], r["timestep"]) == (3, "c", 0.001)

@@ -83,10 +83,10 @@ def test_agents_read_from_a_state_of_another_structure(tmp_path):
 
 
 def test_committed_checkpoint_of_an_older_version_evaluates():
-  """results/learning/s1_cpu (2026-12) predates the ankle-gain option and the learner's
+  """tests/fixtures/s1_b20_run (2026-12) predates the ankle-gain option and the learner's
   pending fields, and names its tiling offsets `random_offsets`: it loads with the B_a (20)
   and the offsets (random) it ran with, and its trained CMACs."""
-  saved = replay.load(REPO / "results/learning/s1_cpu/checkpoints")
+  saved = replay.load(REPO / "tests/fixtures/s1_b20_run/checkpoints")
   assert len(saved.who) == 64 and {c.ankle_gain for c in saved.who.conditions} == {20.0}
   assert saved.cfg.offsets == "random"
   assert saved.agents.weights.shape[0] == 64 and np.abs(saved.agents.weights).max() > 0.1
