@@ -5,6 +5,8 @@
   python eval.py --checkpoint runs/s1/checkpoints --learners 0,1 --duration 100 --out runs/s1_eval
   python eval.py --checkpoint runs/s1/checkpoints --grid mass_scale=0.7:1.3:7 length_scale=0.85:1.15:7 \
       --duration 30 --out runs/s1_robust
+  python eval.py --checkpoint runs/s3_speed/checkpoints --speed-schedule slow_fast 0:0.5,10:0.9,20:0.6 \
+      --compare runs/s3_m2/checkpoints --out runs/s3_speed_tracking
 
 Swept options take a value `v`, a list `a,b,c` or a range `LO:HI:N`; several form their
 Cartesian product, and every instance runs in one jitted call. With --checkpoint, the saved
@@ -13,7 +15,9 @@ learners' greedy policies walk their own task on each variant (--robot, --mass-s
 metrics.csv (one record per instance), a stick diagram and time series of one instance
 (a note instead when it fell before its first recorded sample), robustness tables and
 heatmaps for a mass × length grid, and with --video an MP4. A variant that falls never stops
-the batch: its metrics are written like any other's.
+the batch: its metrics are written like any other's. With --speed-schedule, the learners (and
+those of --compare, and the LIP heuristic) walk each schedule of ẋ_d instead: DIR/strides.csv,
+tracking.json and tracking.png (mjxbiped/tracking.py).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import time
 
 import numpy as np
 
-from mjxbiped import checkpoint, cli, plots, reference, replay, robots, walk
+from mjxbiped import checkpoint, cli, plots, reference, replay, robots, speed, tracking, walk
 from mjxbiped import controller as ctl
 
 STICK_WINDOW = 2.0  # s: the stick diagram shows the last seconds of the walk (the steady gait)
@@ -45,7 +49,15 @@ def parse_args(argv=None):
                   help="robustness grid, e.g. mass_scale=0.7:1.3:7 length_scale=0.85:1.15:7")
   ap.add_argument("--video", default=None, metavar="FILE.mp4", help="render the plotted instance's walk")
   ap.add_argument("--video-seconds", type=float, default=10.0, help="seconds of the walk the video shows, from the start")
-  ap.add_argument("--duration", type=float, default=100.0, help="seconds to walk")
+  ap.add_argument("--duration", type=float, default=None,
+                  help="seconds to walk (default 100; with --speed-schedule, the longest schedule's length)")
+  ap.add_argument("--speed-schedule", nargs="+", default=None, metavar="SCHEDULE",
+                  help="with --checkpoint: walk under each schedule of the desired speed: T:V,T:V,... "
+                       f"(s, m/s), a file of such pairs, or one of {', '.join(speed.NAMED)}")
+  ap.add_argument("--compare", nargs="+", default=[], metavar="CHECKPOINT",
+                  help="with --speed-schedule: other runs' checkpoints walking the same schedules")
+  ap.add_argument("--settle-strides", type=int, default=speed.SETTLE_STRIDES,
+                  help="with --speed-schedule: strides after each change left out of the RMS error")
   ap.add_argument("--engine", choices=["mjx", "c"], default="mjx",
                   help="mjx: one batched call; c: C MuJoCo, one instance after another (reference)")
   ap.add_argument("--out", required=True, help="output directory")
@@ -191,8 +203,89 @@ def main_checkpoint(args):
     write_video(one, insts[k], args.video, args.video_seconds)
 
 
+def schedule_seconds(name: str, pairs) -> float:
+  """How long a schedule is walked: a named one its evaluation length, else 10 s past its last change."""
+  return speed.NAMED_SECONDS.get(name, pairs[-1][0] + 10.0)
+
+
+def main_speed(args):
+  try:
+    if args.checkpoint is None:
+      raise ValueError("--speed-schedule needs --checkpoint (the learners that walk it)")
+    if args.grid or any(getattr(args, n) is not None for n in EVAL_SWEPT):
+      raise ValueError("--speed-schedule walks the checkpoints' own task and robot; drop --grid and the swept options")
+    if args.compare and args.learners != "all":
+      raise ValueError("--learners picks learners of one run; with --compare every run's learners walk")
+    if args.settle_strides < 0:
+      raise ValueError(f"--settle-strides must be >= 0, got {args.settle_strides}")
+    runs = [args.checkpoint, *args.compare]
+    bounds = [tracking.saved_bounds(d, args.step if d == args.checkpoint else None) for d in runs]
+    v_low, v_high = max(b[0] for b in bounds), min(b[1] for b in bounds)
+    pairs = {name: speed.parse(name, (v_low, v_high)) for name in dict.fromkeys(args.speed_schedule)}
+    seconds = {n: schedule_seconds(n, p) for n, p in pairs.items()}
+    duration = args.duration if args.duration is not None else max(seconds.values())
+    if not duration > 0:
+      raise ValueError(f"--duration must be positive, got {duration}")
+    out = cli.prepare_out(args.out, ["tracking.json"], args.overwrite)
+    saved = [replay.load(d, args.step if d == args.checkpoint else None) for d in runs]
+    learners = replay.parse_learners(args.learners, len(saved[0].who))
+  except (ValueError, checkpoint.CheckpointError) as e:
+    sys.exit(f"eval.py: error: {e}")
+  names = list(pairs)
+  schedules = [speed.listed(p) for p in pairs.values()]
+  print(f"{len(names)} schedule(s) of ẋ_d, {duration:g} s walked, {len(runs)} run(s) and the LIP heuristic", flush=True)
+  t0 = time.perf_counter()
+  walkers = []  # (policy label, run, learner, seed, metrics, log) per walk, schedule-minor
+  for d, sv in zip(runs, saved):
+    ks = learners if d == args.checkpoint else range(len(sv.who))
+    metrics, logs = tracking.run_learners(sv, list(ks), schedules, duration)
+    label = f"{sv.cfg.implementation} ({pathlib.Path(d).parent.name or d})"
+    walkers += [(label, str(d), k, sv.who.seeds[k], metrics[i], cli.take(logs, i))
+                for i, k in enumerate(np.repeat(list(ks), len(names)))]
+  inst = saved[0].who.conditions[saved[0].who.cond[learners[0]]]
+  metrics, logs = tracking.run_heuristic(inst, schedules, duration, saved[0].cfg.timestep)
+  walkers += [(f"LIP heuristic ({inst.robot})", "", -1, None, metrics[i], cli.take(logs, i)) for i in range(len(names))]
+  print(f"walked in {time.perf_counter() - t0:.1f} s wall")
+
+  table, rows, per_stride = [], {}, []
+  for i, (label, run, k, seed, m, log) in enumerate(walkers):
+    name = names[i % len(names)]
+    err, s = tracking.walker_row(log, args.settle_strides, seconds[name] if args.duration is None else duration)
+    rows.setdefault((label, name), []).append(dict(learner=k, seed=seed, **m, **err))
+    per_stride += [dict(policy=label, learner=k, seed=seed, schedule=name, stride=j, time=float(s["time"][j]),
+                        commanded=float(s["commanded"][j]), vpcom=float(s["vpcom"][j]),
+                        mean_speed=float(s["mean_speed"][j]), settled=bool(s["settled"][j]))
+                   for j in range(len(s["time"]))]
+    rows[(label, name)][-1]["_strides"] = s
+  panels = {}
+  for (label, name), rs in rows.items():
+    summ = tracking.summarize(rs)
+    table.append(dict(policy=label, schedule=name, seconds=seconds[name], **summ))
+    pick = tracking.median_walker(rs)
+    panels[(label, name)] = (rs[pick]["_strides"], f"RMS ẋ′ {rs[pick]['rms_vpcom']:.3f} m/s"
+                             + (f" (seed {rs[pick]['seed']}, the median)" if len(rs) > 1 else ""))
+    print(f"  {label:32s} {name:10s} walked it {summ['walked_whole']:.0%}  RMS ẋ′ median {summ['rms_vpcom_median']:.3f} "
+          f"p90 {summ['rms_vpcom_p90']:.3f}  mean speed median {summ['rms_mean_speed_median']:.3f} "
+          f"p90 {summ['rms_mean_speed_p90']:.3f} m/s")
+  for rs in rows.values():
+    for r in rs:
+      del r["_strides"]
+  tracking_json = dict(schedules={n: pairs[n] for n in names}, seconds=seconds, duration_s=duration,
+                       settle_strides=args.settle_strides, runs=runs, table=table,
+                       walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
+  (out / "tracking.json").write_text(json.dumps(tracking_json, indent=1, default=cli.json_default))
+  write_csv(out / "strides.csv", per_stride)
+  tracking.figure(panels, names, out / "tracking.png",
+                  f"ẋ_d and speeds per stride (RMS from stride {args.settle_strides} after a change)")
+  print(f"tracking table, strides and figure in {out}")
+
+
 def main(argv=None):
   args = parse_args(argv)
+  if args.speed_schedule:
+    return main_speed(args)
+  if args.duration is None:
+    args.duration = 100.0
   if args.checkpoint is not None:
     return main_checkpoint(args)
   for name in EVAL_SWEPT:

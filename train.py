@@ -64,7 +64,12 @@ def parser(suppress: bool = False):
   ap.add_argument("--base-seed", type=int, default=0, help="root of every learner's random key")
   ap.add_argument("--max-trials", type=int, default=None, help="trial limit per learner")
   ap.add_argument("--tilings", type=int, default=None, help="CMAC tilings")
-  ap.add_argument("--tile-widths", default=None, help="CMAC tile widths of ẋ⁺, x_ha⁺, l_step⁺ (m/s, m, m)")
+  ap.add_argument("--tile-widths", default=None,
+                  help="CMAC tile widths of ẋ⁺, x_ha⁺, l_step⁺ (m/s, m, m), and of ẋ_d (m/s) for s3_speed")
+  ap.add_argument("--speed-range", default=None,
+                  help="s3_speed: LO,HI (m/s) of the desired speeds drawn each change (default 0.5,0.9)")
+  ap.add_argument("--speed-every", type=int, default=None,
+                  help="s3_speed: strides between changes of the desired speed (default 4)")
   ap.add_argument("--action-tile", default=None,
                   help="CMAC tile width along the action, in actions; a list (e.g. 6,21) cycles over the tilings")
   ap.add_argument("--alpha", type=float, default=None, help="CMAC step size")
@@ -130,16 +135,24 @@ def resolve(args):
       raise ValueError(f"--{name.replace('_', '-')}: expected {what}, got {opt[name]!r}") from None
 
   if opt["tile_widths"] is not None:
-    widths = comma_list("tile_widths", float, "3 comma-separated numbers")
-    if len(widths) != 3:
-      raise ValueError(f"--tile-widths: expected 3 comma-separated widths, got {opt['tile_widths']!r}")
+    widths = comma_list("tile_widths", float, "3 (s3_speed: 4) comma-separated numbers")
+    if len(widths) not in (3, 4):
+      raise ValueError(f"--tile-widths: expected 3 (s3_speed: 4) comma-separated widths, got {opt['tile_widths']!r}")
     layout = dataclasses.replace(layout, width=widths)
   if opt["tilings"] is not None:
     layout = dataclasses.replace(layout, n_tilings=opt["tilings"])
   if opt["action_tile"] is not None:
     tiles = comma_list("action_tile", int, "whole numbers, comma-separated")
     layout = dataclasses.replace(layout, action_tile=tiles[0] if len(tiles) == 1 else tiles)
-  cfg = learn.Config(implementation=opt["implementation"] or "s1", cmac=layout,
+  command = base.command
+  if opt["speed_range"] is not None:
+    lo_hi = comma_list("speed_range", float, "LO,HI in m/s")
+    if len(lo_hi) != 2:
+      raise ValueError(f"--speed-range: expected LO,HI, got {opt['speed_range']!r}")
+    command = dataclasses.replace(command, low=lo_hi[0], high=lo_hi[1])
+  if opt["speed_every"] is not None:
+    command = dataclasses.replace(command, every=opt["speed_every"])
+  cfg = learn.Config(implementation=opt["implementation"] or "s1", cmac=layout, command=command,
                      max_trials=base.max_trials if opt["max_trials"] is None else opt["max_trials"],
                      alpha=base.alpha if opt["alpha"] is None else opt["alpha"],
                      epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"],

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 from mjxbiped import agent, cmac
 from mjxbiped import controller as ctl
-from mjxbiped import robots, rollout
+from mjxbiped import robots, rollout, speed
 from mjxbiped.robots import model_axes
 
 
@@ -37,6 +37,9 @@ class Implementation:
   gamma: float
   myopic: bool  # eq. 7 reward (−K_r |ẋ′ − ẋ_d|, γ 0) instead of eq. 3 (0)
   k_r: float = 0.0
+  # ẋ_d follows a schedule (speed.py), is one more CMAC input, and eq. 7 rewards each action
+  # against its own stride's ẋ_d (§VI.C: "varied for each step")
+  commanded: bool = False
 
 
 def _grid(lo, hi, step):
@@ -47,16 +50,19 @@ IMPLEMENTATIONS = {
     "s1": Implementation(ctl.FOOT_X, _grid(0.0, 0.20, 0.01), (-0.1, 1.3, 0.5), -1.0, 0.9, False),
     "s2": Implementation(ctl.SWING_TIME, _grid(0.20, 1.00, 0.02), (-0.1, 1.5, 0.5), -1.0, 0.9, False),
     "s3": Implementation(ctl.SWING_TIME, _grid(0.20, 1.00, 0.02), (-0.1, 1.3, 0.7), -1.0, 0.0, True, 0.5),
+    "s3_speed": Implementation(ctl.SWING_TIME, _grid(0.20, 1.00, 0.02), (-0.1, 1.3, 0.7), -1.0, 0.0, True, 0.5,
+                               commanded=True),
 }
 
 
 @dataclasses.dataclass(frozen=True)
 class CmacLayout:
-  """Tile coding of the stride state (ẋ⁺, x_ha⁺, l_step⁺) and the action."""
+  """Tile coding of the stride state (ẋ⁺, x_ha⁺, l_step⁺) and the action; a commanded
+  implementation tiles ẋ_d too, over the drawn range, with a fourth width."""
 
   low: tuple[float, float, float] = (-0.1, -0.1, 0.0)
   high: tuple[float, float, float] = (1.3, 0.3, 0.5)
-  width: tuple[float, float, float] = (0.5, 0.1, 1.0)  # l_step⁺ effectively unused: one tile
+  width: tuple[float, ...] = (0.5, 0.1, 1.0)  # l_step⁺ effectively unused: one tile
   action_tile: int | tuple[int, ...] = 14  # actions per tile along the action (of 21 for S1); a tuple cycles over tilings
   n_tilings: int = 16
 
@@ -77,12 +83,14 @@ class Config:
   stride_log: int = 1024  # strides logged per learner (trial, time, action, ẋ⁺) for Fig. 6 ...
   stride_log_window: float = 20.0  # ... from the first seconds of each trial only
   timestep: float = 0.002  # s, the physics step (every model of the run is compiled with it)
+  command: speed.Drawn = speed.Drawn()  # the training schedule of a commanded implementation
 
   @staticmethod
   def from_dict(d: dict) -> "Config":
     """The inverse of `dataclasses.asdict` (e.g. of a saved config)."""
     layout = CmacLayout(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["cmac"].items()})
     d = {"timestep": 0.002, **d}  # saved before the time step was an option: the scene's 0.002 s
+    d["command"] = speed.Drawn(**d.get("command", {}))
     if "random_offsets" in d:  # saved before `offsets` existed, always with random offsets
       if d.pop("random_offsets") is not True:
         raise ValueError("config: random_offsets false (fixed regular offsets) is no longer supported")
@@ -95,7 +103,12 @@ class Config:
 
   def spec(self) -> cmac.Spec:
     c = self.cmac
-    return cmac.make_spec(c.low, c.high, c.width, len(self.impl.actions), c.action_tile, c.n_tilings)
+    low, high = c.low, c.high
+    if self.impl.commanded:
+      low, high = low + (self.command.low,), high + (self.command.high,)
+      if len(c.width) != len(low):
+        raise ValueError(f"cmac: {self.implementation} tiles ẋ_d too: give {len(low)} tile widths, got {len(c.width)}")
+    return cmac.make_spec(low, high, c.width, len(self.impl.actions), c.action_tile, c.n_tilings)
 
   def validate(self):
     if self.implementation not in IMPLEMENTATIONS:
@@ -118,6 +131,8 @@ class Config:
     if impl.myopic and impl.gamma != 0:
       raise ValueError(f"a myopic implementation (eq. 7) has gamma 0, got {impl.gamma}")
     robots.check_timestep(self.timestep)
+    if impl.commanded:
+      self.command.validate(impl.bounds)
     if self.stride_log < 0:
       raise ValueError(f"stride_log must be >= 0, got {self.stride_log}")
     self.spec()
@@ -127,7 +142,7 @@ class Config:
 class Pending(NamedTuple):
   """An action awaiting its reward."""
 
-  x: jax.Array  # (3,) the stride state it was taken at
+  x: jax.Array  # (inputs,) the stride state it was taken at (ẋ_d last, if commanded)
   a: jax.Array  # its index
   on: jax.Array  # bool: set (and not yet rewarded)
 
@@ -145,10 +160,12 @@ class Learner(NamedTuple):
   last: rollout.Metrics  # metrics of the last finished trial
   log: jax.Array  # (stride_log, 4): trial, time in trial, action value, ẋ⁺; NaN where unused
   log_n: jax.Array
+  command: speed.Command | None = None  # a commanded implementation's ẋ_d
 
 
-def stride_state(obs: ctl.StrideObs) -> jax.Array:
-  return jnp.stack([obs.speed, obs.x_ha, obs.step])
+def stride_state(obs: ctl.StrideObs, desired_speed=None) -> jax.Array:
+  """The CMAC input: (ẋ⁺, x_ha⁺, l_step⁺), and the stride's ẋ_d when it is commanded."""
+  return jnp.stack([obs.speed, obs.x_ha, obs.step] + ([] if desired_speed is None else [desired_speed]))
 
 
 def _where(c, a: Pending, b: Pending) -> Pending:
@@ -164,7 +181,9 @@ def credit(impl: Implementation, hp: agent.Hyper, ev: ctl.Events, fell, q_new, n
   been executed", paper §VI.C), so an action is rewarded when the COM passes the ankle of the
   foot it placed, in the next stride (the current stride's ẋ′ is over the ankle the previous
   action placed); if the COM never passes it, with that stride's last hip speed. On failure
-  every action still pending gets R_f. `new` is the action taken if a stride starts now.
+  every action still pending gets R_f. `new` is the action taken if a stride starts now. A
+  commanded implementation measures each action against the ẋ_d of its own stride (its state's
+  last input), not the one in force when ẋ′ is measured.
 
   Returns ([(action, TD target, apply)], pending, waiting).
   """
@@ -175,11 +194,13 @@ def credit(impl: Implementation, hp: agent.Hyper, ev: ctl.Events, fell, q_new, n
     pending = _where(start, new, pending)
     updates = [rewarded, (pending, fail, fell & pending.on)]
     return updates, pending._replace(on=pending.on & ~fell), waiting
-  r = lambda v: jnp.where(fell, fail, -impl.k_r * jnp.abs(v - desired_speed))
-  never_passed = (waiting, r(ev.vpcom_speed), start & waiting.on)
+  def r(p, v):
+    return jnp.where(fell, fail, -impl.k_r * jnp.abs(v - (p.x[-1] if impl.commanded else desired_speed)))
+  never_passed = (waiting, r(waiting, ev.vpcom_speed), start & waiting.on)
   waiting, pending = _where(start, pending, waiting), _where(start, new, pending)
   measured = ev.crossed | fell
-  updates = [never_passed, (waiting, r(ev.obs.speed), measured & waiting.on), (pending, fail, fell & pending.on)]
+  updates = [never_passed, (waiting, r(waiting, ev.obs.speed), measured & waiting.on),
+             (pending, fail, fell & pending.on)]
   return updates, pending._replace(on=pending.on & ~fell), waiting._replace(on=waiting.on & ~measured)
 
 
@@ -194,14 +215,18 @@ def make(cfg: Config):
 
   def init(model, g, task, key) -> Learner:
     k_agent, key = jax.random.split(key)
+    command = None
+    if impl.commanded:
+      k_cmd, key = jax.random.split(key)
+      command = speed.command(speed.drawn(cfg.command), k_cmd)
     sim = rollout.init(model, g, task)
     nan = jnp.float32(jnp.nan)
-    none = Pending(jnp.zeros(3, jnp.float32), jnp.int32(0), jnp.bool_(False))
+    none = Pending(jnp.zeros(len(spec.low), jnp.float32), jnp.int32(0), jnp.bool_(False))
     return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.offsets), key=key,
                    pending=none, waiting=none, trial=jnp.int32(1),
                    done=jnp.bool_(False), trials_to_target=jnp.int32(0),
                    curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,
-                   log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0))
+                   log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0), command=command)
 
   def step(model, g, gains, task, bounds, ln: Learner) -> Learner:
     hp = hyper()
@@ -210,7 +235,12 @@ def make(cfg: Config):
     # weights once also lets XLA update them in place instead of copying the table.
     d = ln.sim.data
     with jax.named_scope("controller"):
-      x_new = stride_state(ctl.events(g, gains, task, ln.sim.gait, d.qpos, d.qvel).obs)
+      ev_now = ctl.events(g, gains, task, ln.sim.gait, d.qpos, d.qvel)
+    command = ln.command
+    if impl.commanded:  # a stride starting now takes its ẋ_d, for the policy and the ankle (eq. 4)
+      command = speed.advance(command, ev_now.stride_start, d.time, ln.trial)
+      task = task._replace(desired_speed=command.speed)
+    x_new = stride_state(ev_now.obs, None if command is None else command.speed)
     with jax.named_scope("learner"):
       q_new = agent.q(spec, ln.agent, x_new)
       if cfg.epsilon > 0:  # static: a greedy learner draws no random numbers
@@ -247,10 +277,12 @@ def make(cfg: Config):
     # that is done walks on, frozen.
     with jax.named_scope("restart"):
       sim = rollout.restart(model, sim, fell)
+      if command is not None:
+        command = speed.restart(command, fell)
     return Learner(sim=sim, agent=ag, key=key, pending=pending, waiting=waiting,
                    trial=ln.trial + (ended & ~done), done=done,
                    trials_to_target=jnp.where(reached, ln.trial, ln.trials_to_target),
-                   curve=curve, last=last, log=log, log_n=log_n)
+                   curve=curve, last=last, log=log, log_n=log_n, command=command)
 
   return init, step
 

@@ -1,0 +1,134 @@
+"""Speed tracking under schedules of ẋ_d: saved learners (greedy) and the LIP heuristic walk the
+same schedules; per stride commanded ẋ_d, achieved ẋ′ (eq. 7) and mean hip speed; the RMS error
+over the settled strides (`speed.settled`); a Fig. 13-style figure.
+
+A learner without ẋ_d among its inputs (a constant-speed S3) walks with its own policy; for
+every walker the stance ankle's speed control (eq. 4) takes the commanded ẋ_d.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxbiped import agent, checkpoint, learn, plots, policies, replay, speed, walk
+from mjxbiped import controller as ctl
+
+MIN_STRIDE_S = 0.2  # no stride is shorter than the shortest swing time of Tables III-IV
+
+
+def greedy(cfg: learn.Config):
+  """policy(agent state, stride obs, ẋ_d) → action value, greedy (ε = 0, ties to the first);
+  ẋ_d is an input only where the implementation is commanded."""
+  spec, actions = cfg.spec(), jnp.asarray(cfg.impl.actions, jnp.float32)
+  def policy(state, obs, v):
+    x = learn.stride_state(obs, v if cfg.impl.commanded else None)
+    return actions[jnp.argmax(agent.q(spec, state, x))]
+  return policy
+
+
+def _commands(schedules, rows):
+  batch = [speed.command(schedules[r], jax.random.key(0)) for r in rows]  # listed: the key is unused
+  return jax.tree.map(lambda *xs: jnp.stack(xs), *batch)
+
+
+def run_learners(saved: replay.Saved, learners: Sequence[int], schedules: Sequence[speed.Schedule],
+                 duration: float):
+  """Every (learner, schedule) pair walks `duration` s, learner-major, in one jitted call.
+  Returns (walking metric dicts, StrideLog with a leading batch axis; numpy)."""
+  cfg = saved.cfg
+  insts = replay.instances(saved, learners, [{}] * len(schedules))
+  rows = np.repeat(np.asarray(learners), len(schedules))
+  model, g, gains, task, dt = walk.build_batch(insts, cfg.timestep)
+  states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
+  cmds = _commands(schedules, np.tile(np.arange(len(schedules)), len(learners)))
+  n_steps = int(round(duration / dt))
+  fn = speed.simulate(cfg.impl.action, greedy(cfg), n_steps, int(duration / MIN_STRIDE_S) + 2)
+  sim, log = fn(model, g, gains, task, walk.bounds(len(insts), cfg.impl.bounds), states, cmds)
+  return _metrics(sim, dt), jax.device_get(log)
+
+
+def run_heuristic(inst: walk.Instance, schedules: Sequence[speed.Schedule], duration: float, timestep=None):
+  """The LIP foot placement (S1 action), given the commanded ẋ_d, walks every schedule."""
+  (model, g, gains, task, bounds, pp), dt = walk.heuristic_inputs([inst] * len(schedules), timestep)
+  policy = lambda p, obs, v: policies.lip_foot_placement(p._replace(desired_speed=v), obs)
+  n_steps = int(round(duration / dt))
+  fn = speed.simulate(ctl.FOOT_X, policy, n_steps, int(duration / MIN_STRIDE_S) + 2)
+  sim, log = fn(model, g, gains, task, bounds, pp, _commands(schedules, range(len(schedules))))
+  return _metrics(sim, dt), jax.device_get(log)
+
+
+def _metrics(sim, dt):
+  m = jax.device_get(sim.metrics)
+  return [dict(fell=bool(not m.alive[i]), walked_s=float(m.walked[i] * dt)) for i in range(len(m.alive))]
+
+
+def saved_bounds(directory, step=None) -> tuple[float, float, float]:
+  """The failure bounds (V_l, V_u, Z_l) of a checkpoint's implementation, read from its
+  metadata only (nothing compiles)."""
+  meta = checkpoint.Checkpoints(directory, read_only=True).meta(step)
+  try:
+    return learn.IMPLEMENTATIONS[meta["run"]["learn"]["implementation"]].bounds
+  except (KeyError, TypeError):
+    raise checkpoint.CheckpointError(f"{directory}: its run description is unreadable") from None
+
+
+def walker_row(log_one, settle: int, seconds: float) -> tuple[dict, dict]:
+  """(the walker's tracking errors, its per-stride table) from its StrideLog, over the strides
+  that begin within `seconds`."""
+  s = speed.strides(log_one)
+  s = {k: v[s["time"] < seconds] for k, v in s.items()}
+  mask = speed.settled(s["commanded"], settle)
+  s["settled"] = mask
+  return dict(strides=len(mask), settled_strides=int(mask.sum()),
+              rms_vpcom=speed.rms(s["vpcom"], s["commanded"], mask),
+              rms_mean_speed=speed.rms(s["mean_speed"], s["commanded"], mask)), s
+
+
+def summarize(rows: Sequence[dict]) -> dict:
+  """Across walkers of one (policy, schedule): fraction walking it to the end and the median /
+  90th percentile of the walkers' RMS errors (over walkers with at least one settled stride)."""
+  out = dict(walkers=len(rows), walked_whole=float(np.mean([not r["fell"] for r in rows])))
+  for name in ("rms_vpcom", "rms_mean_speed"):
+    v = np.asarray([r[name] for r in rows], float)
+    v = v[np.isfinite(v)]
+    out[f"{name}_median"] = float(np.median(v)) if len(v) else float("nan")
+    out[f"{name}_p90"] = float(np.percentile(v, 90)) if len(v) else float("nan")
+  return out
+
+
+def median_walker(rows: Sequence[dict]) -> int:
+  """Index of the walker with the median RMS ẋ′ error (the lower middle), the one plotted."""
+  v = np.asarray([r["rms_vpcom"] for r in rows], float)
+  order = np.argsort(np.where(np.isfinite(v), v, np.inf), kind="stable")
+  return int(order[(np.isfinite(v).sum() - 1) // 2]) if np.isfinite(v).any() else 0
+
+
+def figure(panels: dict, schedule_names: Sequence[str], path, title: str):
+  """Fig. 13's speed panel per (policy row, schedule column): ẋ_d as a step line, ẋ′ per stride
+  (dots) and the stride's mean hip speed (line). `panels[(policy, schedule)]` = (strides, label)."""
+  policies_ = list(dict.fromkeys(p for p, _ in panels))
+  fig = plots._figure(4.2 * len(schedule_names), 2.3 * len(policies_))
+  axes = fig.subplots(len(policies_), len(schedule_names), squeeze=False, sharey=True)
+  for i, pol in enumerate(policies_):
+    for j, name in enumerate(schedule_names):
+      ax = axes[i, j]
+      if (pol, name) not in panels:
+        ax.set_axis_off()
+        continue
+      s, label = panels[(pol, name)]
+      if len(s["time"]):
+        ax.step(s["time"], s["commanded"], where="post", color="k", lw=1.2, label="ẋ_d commanded")
+        ax.plot(s["time"], s["mean_speed"], color="C0", lw=1.0, label="mean hip speed of the stride")
+        ax.plot(s["time"], s["vpcom"], ".", color="C3", ms=3, label="ẋ′ (eq. 7)")
+      ax.set_title(f"{pol}\n{name}: {label}", fontsize="x-small")
+      ax.grid(alpha=0.3)
+      if j == 0:
+        ax.set_ylabel("hip speed (m/s)")
+      if i == len(policies_) - 1:
+        ax.set_xlabel("time (s)")
+  axes[0, 0].legend(loc="lower right", fontsize="x-small")
+  return plots._save(fig, path, title)
