@@ -70,6 +70,8 @@ def parser(suppress: bool = False):
                   help="s3_speed: LO,HI (m/s) of the desired speeds drawn each change (default 0.5,0.9)")
   ap.add_argument("--speed-every", type=int, default=None,
                   help="s3_speed: strides between changes of the desired speed (default 4)")
+  ap.add_argument("--speed-step", choices=["scaled", "constant"], default=None,
+                  help="s3_speed: the desired step length constant (default, Table IV) or scaled with the desired speed")
   ap.add_argument("--action-tile", default=None,
                   help="CMAC tile width along the action, in actions; a list (e.g. 6,21) cycles over the tilings")
   ap.add_argument("--alpha", type=float, default=None, help="CMAC step size")
@@ -152,6 +154,8 @@ def resolve(args):
     command = dataclasses.replace(command, low=lo_hi[0], high=lo_hi[1])
   if opt["speed_every"] is not None:
     command = dataclasses.replace(command, every=opt["speed_every"])
+  if opt["speed_step"] is not None:
+    command = dataclasses.replace(command, scale_step=opt["speed_step"] == "scaled")
   cfg = learn.Config(implementation=opt["implementation"] or "s1", cmac=layout, command=command,
                      max_trials=base.max_trials if opt["max_trials"] is None else opt["max_trials"],
                      alpha=base.alpha if opt["alpha"] is None else opt["alpha"],

@@ -279,11 +279,12 @@ PRESETS = {
     "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100,
                   **FINE_CMAC, action_tile=9),
     # S3 following a desired speed drawn from 0.5-0.9 m/s every 4 strides, ẋ_d one more input
-    # (speed.py); its tile width and the trial limit as tried on seeds < 50000 (README).
+    # (speed.py), the fine layout with ẋ_d tiles 0.4 m/s wide: on seeds 0-15, 8 of 16 reached
+    # 100 s by ~100 trials each against 2 of 16 with 0.1 m/s (results/learning/s3_speed_exploration.json).
     "s3_speed": dict(implementation="s3_speed", robot="m2", step_length="0.25", num_seeds=64, max_trials=200,
-                     tile_widths="0.25,0.05,1.0,0.1", tilings=32, action_tile=9),
+                     tile_widths="0.25,0.05,1.0,0.4", tilings=32, action_tile=9),
     "s3_speed_sf": dict(implementation="s3_speed", robot="spring_flamingo", step_length="0.3", num_seeds=64,
-                        max_trials=200, tile_widths="0.25,0.05,1.0,0.1", tilings=32, action_tile=9),
+                        max_trials=200, tile_widths="0.25,0.05,1.0,0.4", tilings=32, action_tile=9),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.
     "robustness_grid": dict(implementation="s1", robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
                             length_scale="0.85:1.15:5", ankle_control="on", num_seeds=16, max_trials=100),

@@ -237,9 +237,9 @@ def make(cfg: Config):
     with jax.named_scope("controller"):
       ev_now = ctl.events(g, gains, task, ln.sim.gait, d.qpos, d.qvel)
     command = ln.command
-    if impl.commanded:  # a stride starting now takes its ẋ_d, for the policy and the ankle (eq. 4)
+    if impl.commanded:  # a stride starting now takes its ẋ_d, for the policy and the controller
       command = speed.advance(command, ev_now.stride_start, d.time, ln.trial)
-      task = task._replace(desired_speed=command.speed)
+      task = speed.task_at(task, command.speed, cfg.command.scale_step)
     x_new = stride_state(ev_now.obs, None if command is None else command.speed)
     with jax.named_scope("learner"):
       q_new = agent.q(spec, ln.agent, x_new)

@@ -37,6 +37,9 @@ class Drawn:
   low: float = 0.5  # m/s
   high: float = 0.9
   every: int = 4  # strides between changes
+  # The desired step length in proportion to ẋ_d (the task's at its own desired speed), so the
+  # stride period stays the constant-speed task's; False: the task's step length throughout.
+  scale_step: bool = False
 
   def validate(self, bounds):
     check_speeds([self.low, self.high], bounds, "speed range")
@@ -90,6 +93,13 @@ def advance(cmd: Command, stride_start, time, trial) -> Command:
   listed_v = s.speeds[jnp.maximum(jnp.searchsorted(s.times, time, side="right") - 1, 0)]
   v = jnp.where(s.every > 0, drawn_v, listed_v)
   return cmd._replace(speed=jnp.where(stride_start, v, cmd.speed), strides=cmd.strides + stride_start)
+
+
+def task_at(task: ctl.Task, v, scale_step: bool) -> ctl.Task:
+  """The task of a stride commanded to ẋ_d = `v`: the stance ankle's eq. 4 takes `v`, and with
+  `scale_step` the desired step length is the task's scaled by v / its desired speed."""
+  step = task.step_length * v / task.desired_speed if scale_step else task.step_length
+  return task._replace(desired_speed=v, step_length=step)
 
 
 def restart(cmd: Command, where) -> Command:
@@ -166,10 +176,10 @@ class StrideLog(NamedTuple):
   alive: jax.Array  # bool: not failed before this stride start
 
 
-def simulate(action: str, policy: Callable, n_steps: int, max_strides: int):
+def simulate(action: str, policy: Callable, n_steps: int, max_strides: int, scale_step: bool = False):
   """A jitted batch walk under schedules: (model, geometry, gains, task, bounds, policy params,
-  commands) → (final Sim, StrideLog); `policy(params, obs, ẋ_d)` → swing parameter. The stance
-  ankle's eq. 4 takes the commanded ẋ_d too. No restart: a walker that fails stays failed."""
+  commands) → (final Sim, StrideLog); `policy(params, obs, ẋ_d)` → swing parameter. Each stride
+  walks `task_at` its ẋ_d. No restart: a walker that fails stays failed."""
   def one(model, g, gains, task, bounds, pparams, cmd):
     nan = jnp.full(max_strides, jnp.nan, jnp.float32)
     log0 = StrideLog(nan, nan, nan, nan, jnp.zeros(max_strides, bool))
@@ -184,7 +194,7 @@ def simulate(action: str, policy: Callable, n_steps: int, max_strides: int):
       put = ev.stride_start & (n < max_strides)
       log = StrideLog(*(c.at[j].set(jnp.where(put, v, c[j])) for c, v in zip(log, row)))
       sim = rollout.sim_step(action, lambda p, obs: policy(p, obs, cmd.speed), model, g, gains,
-                             task._replace(desired_speed=cmd.speed), bounds, pparams, sim)[0]
+                             task_at(task, cmd.speed, scale_step), bounds, pparams, sim)[0]
       return (sim, cmd, log, n + ev.stride_start), None
 
     sim = rollout.init(model, g, task)

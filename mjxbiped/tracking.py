@@ -46,7 +46,8 @@ def run_learners(saved: replay.Saved, learners: Sequence[int], schedules: Sequen
   states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
   cmds = _commands(schedules, np.tile(np.arange(len(schedules)), len(learners)))
   n_steps = int(round(duration / dt))
-  fn = speed.simulate(cfg.impl.action, greedy(cfg), n_steps, int(duration / MIN_STRIDE_S) + 2)
+  fn = speed.simulate(cfg.impl.action, greedy(cfg), n_steps, int(duration / MIN_STRIDE_S) + 2,
+                      cfg.impl.commanded and cfg.command.scale_step)
   sim, log = fn(model, g, gains, task, walk.bounds(len(insts), cfg.impl.bounds), states, cmds)
   return _metrics(sim, dt), jax.device_get(log)
 

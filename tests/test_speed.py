@@ -131,13 +131,13 @@ def _constant_action_weights(spec, offsets, a):
 
 @pytest.fixture(scope="module")
 def saved_run(tmp_path_factory):
-  """A checkpoint of two s3_speed learners whose CMACs pick T_s 0.32 s everywhere (learner 0)
-  or the first action (learner 1): walks of about a second, long enough for three commands."""
+  """A checkpoint of two s3_speed learners whose CMACs pick T_s 0.26 s everywhere (learner 0)
+  or the first action (learner 1): walks of 1.75 s and 0.4 s, the first long enough for three commands."""
   cfg = train.resolve(train.parse_args(["--preset", "s3_speed", "--num-seeds", "2", "--max-trials", "1"]))[0]
   who = experiment.Learners.grid([walk.Instance(robot="m2", step_length=0.25)], 2)
   *_, ln, _ = experiment.setup(cfg, who)
   spec = cfg.spec()
-  w = np.stack([_constant_action_weights(spec, ln.agent.offsets[0], 6), np.zeros(spec.size, np.float32)])
+  w = np.stack([_constant_action_weights(spec, ln.agent.offsets[0], 3), np.zeros(spec.size, np.float32)])
   ln = ln._replace(agent=ln.agent._replace(weights=jnp.asarray(w)))
   ckpt = checkpoint.Checkpoints(tmp_path_factory.mktemp("run") / "checkpoints")
   ckpt.save(1, experiment._to_host(ln), experiment.fingerprint(cfg, who, 0, 1))
@@ -168,8 +168,8 @@ def test_replay_under_a_schedule_is_the_training_loops_greedy_walk(saved_run):
     starts = ln.log[k][ln.log[k][:, 0] == 1, 1]  # the training loop's stride starts in trial 1
     np.testing.assert_array_equal(np.asarray(log.time[k])[:len(starts)], starts)
     assert len(s["time"]) == len(starts) - 1  # the last stride ended in the fall
-  given = np.asarray(log.commanded[0])
-  assert set(np.round(given[~np.isnan(given)], 4)) == {0.6, 0.9, 0.5}, given
+  given = np.asarray(log.commanded[0])[np.asarray(log.alive[0])]  # the strides begun before the fall
+  np.testing.assert_allclose(sorted(set(given.tolist())), [0.5, 0.6, 0.9], rtol=1e-6)
 
 
 def test_settled_strides_and_rms():
