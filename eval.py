@@ -250,8 +250,10 @@ def main_speed(args):
   table, rows, per_stride = [], {}, []
   for i, (label, run, k, seed, m, log) in enumerate(walkers):
     name = names[i % len(names)]
-    err, s = tracking.walker_row(log, args.settle_strides, seconds[name] if args.duration is None else duration)
-    rows.setdefault((label, name), []).append(dict(learner=k, seed=seed, **m, **err))
+    length = seconds[name] if args.duration is None else duration
+    err, s = tracking.walker_row(log, args.settle_strides, length)
+    rows.setdefault((label, name), []).append(dict(learner=k, seed=seed, walked_whole=m["walked_s"] >= length - 1e-6,
+                                                   **m, **err))
     per_stride += [dict(policy=label, learner=k, seed=seed, schedule=name, stride=j, time=float(s["time"][j]),
                         commanded=float(s["commanded"][j]), vpcom=float(s["vpcom"][j]),
                         mean_speed=float(s["mean_speed"][j]), settled=bool(s["settled"][j]))
@@ -275,7 +277,7 @@ def main_speed(args):
                        walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
   (out / "tracking.json").write_text(json.dumps(tracking_json, indent=1, default=cli.json_default))
   write_csv(out / "strides.csv", per_stride)
-  tracking.figure(panels, names, out / "tracking.png",
+  tracking.figure(panels, {n: seconds[n] if args.duration is None else duration for n in names}, out / "tracking.png",
                   f"ẋ_d and speeds per stride (RMS from stride {args.settle_strides} after a change)")
   print(f"tracking table, strides and figure in {out}")
 

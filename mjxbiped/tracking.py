@@ -90,9 +90,9 @@ def walker_row(log_one, settle: int, seconds: float) -> tuple[dict, dict]:
 
 
 def summarize(rows: Sequence[dict]) -> dict:
-  """Across walkers of one (policy, schedule): fraction walking it to the end and the median /
+  """Across walkers of one (policy, schedule): fraction walking it to its end and the median /
   90th percentile of the walkers' RMS errors (over walkers with at least one settled stride)."""
-  out = dict(walkers=len(rows), walked_whole=float(np.mean([not r["fell"] for r in rows])))
+  out = dict(walkers=len(rows), walked_whole=float(np.mean([r["walked_whole"] for r in rows])))
   for name in ("rms_vpcom", "rms_mean_speed"):
     v = np.asarray([r[name] for r in rows], float)
     v = v[np.isfinite(v)]
@@ -108,9 +108,11 @@ def median_walker(rows: Sequence[dict]) -> int:
   return int(order[(np.isfinite(v).sum() - 1) // 2]) if np.isfinite(v).any() else 0
 
 
-def figure(panels: dict, schedule_names: Sequence[str], path, title: str):
+def figure(panels: dict, seconds: dict, path, title: str):
   """Fig. 13's speed panel per (policy row, schedule column): ẋ_d as a step line, ẋ′ per stride
-  (dots) and the stride's mean hip speed (line). `panels[(policy, schedule)]` = (strides, label)."""
+  (dots) and the stride's mean hip speed (line), over each schedule's `seconds` (a fall shows as
+  the end of the lines). `panels[(policy, schedule)]` = (strides, label)."""
+  schedule_names = list(seconds)
   policies_ = list(dict.fromkeys(p for p, _ in panels))
   fig = plots._figure(4.2 * len(schedule_names), 2.3 * len(policies_))
   axes = fig.subplots(len(policies_), len(schedule_names), squeeze=False, sharey=True)
@@ -126,6 +128,7 @@ def figure(panels: dict, schedule_names: Sequence[str], path, title: str):
         ax.plot(s["time"], s["mean_speed"], color="C0", lw=1.0, label="mean hip speed of the stride")
         ax.plot(s["time"], s["vpcom"], ".", color="C3", ms=3, label="ẋ′ (eq. 7)")
       ax.set_title(f"{pol}\n{name}: {label}", fontsize="x-small")
+      ax.set_xlim(0, seconds[name])
       ax.grid(alpha=0.3)
       if j == 0:
         ax.set_ylabel("hip speed (m/s)")

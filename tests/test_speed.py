@@ -132,7 +132,7 @@ def _constant_action_weights(spec, offsets, a):
 @pytest.fixture(scope="module")
 def saved_run(tmp_path_factory):
   """A checkpoint of two s3_speed learners whose CMACs pick T_s 0.26 s everywhere (learner 0)
-  or the first action (learner 1): walks of 1.75 s and 0.4 s, the first long enough for three commands."""
+  or the first action (learner 1); learner 0 walks 1.75 s, long enough for three commands."""
   cfg = train.resolve(train.parse_args(["--preset", "s3_speed", "--num-seeds", "2", "--max-trials", "1"]))[0]
   who = experiment.Learners.grid([walk.Instance(robot="m2", step_length=0.25)], 2)
   *_, ln, _ = experiment.setup(cfg, who)
