@@ -203,11 +203,6 @@ def main_checkpoint(args):
     write_video(one, insts[k], args.video, args.video_seconds)
 
 
-def schedule_seconds(name: str, pairs) -> float:
-  """How long a schedule is walked: a named one its evaluation length, else 10 s past its last change."""
-  return speed.NAMED_SECONDS.get(name, pairs[-1][0] + 10.0)
-
-
 def main_speed(args):
   try:
     if args.checkpoint is None:
@@ -222,7 +217,7 @@ def main_speed(args):
     bounds = [tracking.saved_bounds(d, args.step if d == args.checkpoint else None) for d in runs]
     v_low, v_high = max(b[0] for b in bounds), min(b[1] for b in bounds)
     pairs = {name: speed.parse(name, (v_low, v_high)) for name in dict.fromkeys(args.speed_schedule)}
-    seconds = {n: schedule_seconds(n, p) for n, p in pairs.items()}
+    seconds = {n: tracking.schedule_seconds(n, p) for n, p in pairs.items()}
     duration = args.duration if args.duration is not None else max(seconds.values())
     if not duration > 0:
       raise ValueError(f"--duration must be positive, got {duration}")
@@ -231,55 +226,8 @@ def main_speed(args):
     learners = replay.parse_learners(args.learners, len(saved[0].who))
   except (ValueError, checkpoint.CheckpointError) as e:
     sys.exit(f"eval.py: error: {e}")
-  names = list(pairs)
-  schedules = [speed.listed(p) for p in pairs.values()]
-  print(f"{len(names)} schedule(s) of ẋ_d, {duration:g} s walked, {len(runs)} run(s) and the LIP heuristic", flush=True)
-  t0 = time.perf_counter()
-  walkers = []  # (policy label, run, learner, seed, metrics, log) per walk, schedule-minor
-  for d, sv in zip(runs, saved):
-    ks = learners if d == args.checkpoint else range(len(sv.who))
-    metrics, logs = tracking.run_learners(sv, list(ks), schedules, duration)
-    label = f"{sv.cfg.implementation} ({pathlib.Path(d).parent.name or d})"
-    walkers += [(label, str(d), k, sv.who.seeds[k], metrics[i], cli.take(logs, i))
-                for i, k in enumerate(np.repeat(list(ks), len(names)))]
-  inst = saved[0].who.conditions[saved[0].who.cond[learners[0]]]
-  metrics, logs = tracking.run_heuristic(inst, schedules, duration, saved[0].cfg.timestep)
-  walkers += [(f"LIP heuristic ({inst.robot})", "", -1, None, metrics[i], cli.take(logs, i)) for i in range(len(names))]
-  print(f"walked in {time.perf_counter() - t0:.1f} s wall")
-
-  table, rows, per_stride = [], {}, []
-  for i, (label, run, k, seed, m, log) in enumerate(walkers):
-    name = names[i % len(names)]
-    length = seconds[name] if args.duration is None else duration
-    err, s = tracking.walker_row(log, args.settle_strides, length)
-    rows.setdefault((label, name), []).append(dict(learner=k, seed=seed, walked_whole=m["walked_s"] >= length - 1e-6,
-                                                   **m, **err))
-    per_stride += [dict(policy=label, learner=k, seed=seed, schedule=name, stride=j, time=float(s["time"][j]),
-                        commanded=float(s["commanded"][j]), vpcom=float(s["vpcom"][j]),
-                        mean_speed=float(s["mean_speed"][j]), settled=bool(s["settled"][j]))
-                   for j in range(len(s["time"]))]
-    rows[(label, name)][-1]["_strides"] = s
-  panels = {}
-  for (label, name), rs in rows.items():
-    summ = tracking.summarize(rs)
-    table.append(dict(policy=label, schedule=name, seconds=seconds[name], **summ))
-    pick = tracking.median_walker(rs)
-    panels[(label, name)] = (rs[pick]["_strides"], f"RMS ẋ′ {rs[pick]['rms_vpcom']:.3f} m/s"
-                             + (f" (seed {rs[pick]['seed']}, the median)" if len(rs) > 1 else ""))
-    print(f"  {label:32s} {name:10s} walked it {summ['walked_whole']:.0%}  RMS ẋ′ median {summ['rms_vpcom_median']:.3f} "
-          f"p90 {summ['rms_vpcom_p90']:.3f}  mean speed median {summ['rms_mean_speed_median']:.3f} "
-          f"p90 {summ['rms_mean_speed_p90']:.3f} m/s")
-  for rs in rows.values():
-    for r in rs:
-      del r["_strides"]
-  tracking_json = dict(schedules={n: pairs[n] for n in names}, seconds=seconds, duration_s=duration,
-                       settle_strides=args.settle_strides, runs=runs, table=table,
-                       walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
-  (out / "tracking.json").write_text(json.dumps(tracking_json, indent=1, default=cli.json_default))
-  write_csv(out / "strides.csv", per_stride)
-  tracking.figure(panels, {n: seconds[n] if args.duration is None else duration for n in names}, out / "tracking.png",
-                  f"ẋ_d and speeds per stride (RMS from stride {args.settle_strides} after a change)")
-  print(f"tracking table, strides and figure in {out}")
+  lengths = {n: seconds[n] if args.duration is None else duration for n in pairs}
+  tracking.compare(runs, saved, learners, pairs, lengths, args.settle_strides, out)
 
 
 def main(argv=None):

@@ -8,15 +8,20 @@ every walker the stance ankle's speed control (eq. 4) takes the commanded ẋ_d.
 
 from __future__ import annotations
 
+import csv
+import json
+import pathlib
+import time
 from typing import Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import agent, checkpoint, learn, plots, policies, replay, speed, walk
+from mjxbiped import agent, checkpoint, cli, learn, plots, policies, replay, speed, walk
 from mjxbiped import controller as ctl
 
+STRIDE_FIELDS = ("policy", "learner", "seed", "schedule", "stride", "time", "commanded", "vpcom", "mean_speed", "settled")
 MIN_STRIDE_S = 0.2  # no stride is shorter than the shortest swing time of Tables III-IV
 
 
@@ -136,3 +141,63 @@ def figure(panels: dict, seconds: dict, path, title: str):
         ax.set_xlabel("time (s)")
   axes[0, 0].legend(loc="lower right", fontsize="x-small")
   return plots._save(fig, path, title)
+
+
+def schedule_seconds(name: str, pairs) -> float:
+  """How long a schedule is walked: a named one its evaluation length, else 10 s past its last change."""
+  return speed.NAMED_SECONDS.get(name, pairs[-1][0] + 10.0)
+
+
+def compare(runs: Sequence[str], saved: Sequence[replay.Saved], learners: Sequence[int], pairs: dict,
+            lengths: dict, settle: int, out: pathlib.Path):
+  """The learners of the first run (`learners`), every learner of the others, and the LIP
+  heuristic (on the first run's task) walk each schedule (`pairs[name]`, walked `lengths[name]`
+  s); writes out/tracking.json (per policy and schedule, and per walker), strides.csv and
+  tracking.png, and prints the table."""
+  names = list(pairs)
+  schedules = [speed.listed(p) for p in pairs.values()]
+  duration = max(lengths.values())
+  print(f"{len(names)} schedule(s) of ẋ_d, {duration:g} s walked, {len(runs)} run(s) and the LIP heuristic", flush=True)
+  t0 = time.perf_counter()
+  walkers = []  # (policy label, learner, seed, metrics, log) per walk, schedule-minor
+  for i, (d, sv) in enumerate(zip(runs, saved)):
+    ks = list(learners) if i == 0 else list(range(len(sv.who)))
+    metrics, logs = run_learners(sv, ks, schedules, duration)
+    label = f"{sv.cfg.implementation} ({pathlib.Path(d).parent.name or d})"
+    walkers += [(label, k, sv.who.seeds[k], metrics[j], cli.take(logs, j))
+                for j, k in enumerate(np.repeat(ks, len(names)))]
+  inst = saved[0].who.conditions[saved[0].who.cond[learners[0]]]
+  metrics, logs = run_heuristic(inst, schedules, duration, saved[0].cfg.timestep)
+  walkers += [(f"LIP heuristic ({inst.robot})", -1, None, metrics[j], cli.take(logs, j)) for j in range(len(names))]
+  print(f"walked in {time.perf_counter() - t0:.1f} s wall")
+
+  rows, strides_of, per_stride = {}, {}, []
+  for i, (label, k, seed, m, log) in enumerate(walkers):
+    name = names[i % len(names)]
+    err, s = walker_row(log, settle, lengths[name])
+    rows.setdefault((label, name), []).append(
+        dict(learner=k, seed=seed, walked_whole=m["walked_s"] >= lengths[name] - 1e-6, **m, **err))
+    strides_of.setdefault((label, name), []).append(s)
+    per_stride += [dict(policy=label, learner=k, seed=seed, schedule=name, stride=j, time=float(s["time"][j]),
+                        commanded=float(s["commanded"][j]), vpcom=float(s["vpcom"][j]),
+                        mean_speed=float(s["mean_speed"][j]), settled=bool(s["settled"][j]))
+                   for j in range(len(s["time"]))]
+  table, panels = [], {}
+  for (label, name), rs in rows.items():
+    summ = summarize(rs)
+    table.append(dict(policy=label, schedule=name, seconds=lengths[name], **summ))
+    pick = median_walker(rs)
+    panels[(label, name)] = (strides_of[(label, name)][pick], f"RMS ẋ′ {rs[pick]['rms_vpcom']:.3f} m/s"
+                             + (f" (seed {rs[pick]['seed']}, the median)" if len(rs) > 1 else ""))
+    print(f"  {label:32s} {name:10s} walked it {summ['walked_whole']:.0%}  RMS ẋ′ median {summ['rms_vpcom_median']:.3f} "
+          f"p90 {summ['rms_vpcom_p90']:.3f}  mean speed median {summ['rms_mean_speed_median']:.3f} "
+          f"p90 {summ['rms_mean_speed_p90']:.3f} m/s")
+  record = dict(schedules={n: pairs[n] for n in names}, seconds=lengths, settle_strides=settle, runs=list(runs),
+                table=table, walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
+  (out / "tracking.json").write_text(json.dumps(record, indent=1, default=cli.json_default))
+  with open(out / "strides.csv", "w", newline="") as f:
+    w = csv.DictWriter(f, STRIDE_FIELDS)
+    w.writeheader()
+    w.writerows(per_stride)
+  figure(panels, lengths, out / "tracking.png", f"ẋ_d and speeds per stride (RMS from stride {settle} after a change)")
+  print(f"tracking table, strides and figure in {out}")
