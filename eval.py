@@ -5,6 +5,8 @@
   python eval.py --checkpoint runs/s1/checkpoints --learners 0,1 --duration 100 --out runs/s1_eval
   python eval.py --checkpoint runs/s1/checkpoints --grid mass_scale=0.7:1.3:7 length_scale=0.85:1.15:7 \
       --duration 30 --out runs/s1_robust
+  python eval.py --checkpoint runs/s3_speed/checkpoints --speed-schedule slow_fast 0:0.5,10:0.9,20:0.6 \
+      --compare runs/s3_m2/checkpoints --out runs/s3_speed_tracking
 
 Swept options take a value `v`, a list `a,b,c` or a range `LO:HI:N`; several form their
 Cartesian product, and every instance runs in one jitted call. With --checkpoint, the saved
@@ -15,7 +17,9 @@ does not apply to the mode given is refused. Writes DIR/metrics.json and
 metrics.csv (one record per instance), a stick diagram and time series of one instance
 (a note instead when it fell before its first recorded sample), robustness tables and
 heatmaps for a mass × length grid, and with --video an MP4. A variant that falls never stops
-the batch: its metrics are written like any other's.
+the batch: its metrics are written like any other's. With --speed-schedule, the learners (and
+those of --compare, and the LIP heuristic) walk each schedule of ẋ_d instead: DIR/strides.csv,
+tracking.json and tracking.png (mjxbiped/tracking.py).
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import time
 
 import numpy as np
 
-from mjxbiped import checkpoint, cli, plots, reference, replay, robots, walk
+from mjxbiped import checkpoint, cli, plots, reference, replay, robots, speed, tracking, walk
 from mjxbiped import controller as ctl
 
 STICK_WINDOW = 2.0  # s: the stick diagram shows the last seconds of the walk (the steady gait)
@@ -48,7 +52,15 @@ def parse_args(argv=None):
   ap.add_argument("--video", default=None, metavar="FILE.mp4", help="render the plotted instance's walk")
   ap.add_argument("--video-seconds", type=float, default=None,
                   help="seconds of the walk the video shows, from the start (default 10)")
-  ap.add_argument("--duration", type=float, default=100.0, help="seconds to walk")
+  ap.add_argument("--duration", type=float, default=None,
+                  help="seconds to walk (default 100; with --speed-schedule, the longest schedule's length)")
+  ap.add_argument("--speed-schedule", nargs="+", default=None, metavar="SCHEDULE",
+                  help="with --checkpoint: walk under each schedule of the desired speed: T:V,T:V,... "
+                       f"(s, m/s), a file of such pairs, or one of {', '.join(speed.NAMED)}")
+  ap.add_argument("--compare", nargs="+", default=[], metavar="CHECKPOINT",
+                  help="with --speed-schedule: other runs' checkpoints walking the same schedules")
+  ap.add_argument("--settle-strides", type=int, default=speed.SETTLE_STRIDES,
+                  help="with --speed-schedule: strides after each change left out of the RMS error")
   ap.add_argument("--engine", choices=["mjx", "c"], default="mjx",
                   help="mjx: one batched call; c: C MuJoCo (reference): the heuristic one instance after "
                        "another, saved learners side by side with controller and CMAC in float64")
@@ -207,8 +219,39 @@ def main_checkpoint(args):
     write_video(one, insts[k], args.video, args.video_seconds)
 
 
+def main_speed(args):
+  try:
+    if args.checkpoint is None:
+      raise ValueError("--speed-schedule needs --checkpoint (the learners that walk it)")
+    if args.grid or any(getattr(args, n) is not None for n in EVAL_SWEPT):
+      raise ValueError("--speed-schedule walks the checkpoints' own task and robot; drop --grid and the swept options")
+    if args.compare and args.learners != "all":
+      raise ValueError("--learners picks learners of one run; with --compare every run's learners walk")
+    if args.settle_strides < 0:
+      raise ValueError(f"--settle-strides must be >= 0, got {args.settle_strides}")
+    runs = [args.checkpoint, *args.compare]
+    bounds = [tracking.saved_bounds(d, args.step if d == args.checkpoint else None) for d in runs]
+    v_low, v_high = max(b[0] for b in bounds), min(b[1] for b in bounds)
+    pairs = {name: speed.parse(name, (v_low, v_high)) for name in dict.fromkeys(args.speed_schedule)}
+    seconds = {n: tracking.schedule_seconds(n, p) for n, p in pairs.items()}
+    duration = args.duration if args.duration is not None else max(seconds.values())
+    if not duration > 0:
+      raise ValueError(f"--duration must be positive, got {duration}")
+    out = cli.prepare_out(args.out, ["tracking.json"], args.overwrite)
+    saved = [replay.load(d, args.step if d == args.checkpoint else None) for d in runs]
+    learners = replay.parse_learners(args.learners, len(saved[0].who))
+  except (ValueError, checkpoint.CheckpointError) as e:
+    sys.exit(f"eval.py: error: {e}")
+  lengths = {n: seconds[n] if args.duration is None else duration for n in pairs}
+  tracking.compare(runs, saved, learners, pairs, lengths, args.settle_strides, out)
+
+
 def main(argv=None):
   args = parse_args(argv)
+  if args.speed_schedule:
+    return main_speed(args)
+  if args.duration is None:
+    args.duration = 100.0
   if args.checkpoint is not None:
     return main_checkpoint(args)
   for name in EVAL_SWEPT:
