@@ -130,6 +130,18 @@ def write_csv(path, records):
     w.writerows(records)
 
 
+def write_records(out, records, duration, wall, line):
+  """metrics.json and metrics.csv, and the first records printed (`line(record)` each)."""
+  (out / "metrics.json").write_text(json.dumps(records, indent=1, default=cli.json_default))
+  write_csv(out / "metrics.csv", records)
+  n_ok = sum(not r["fell"] for r in records)
+  print(f"walked the full {duration:g} s: {n_ok}/{len(records)} in {wall:.1f} s wall")
+  for r in records[:16]:
+    print(line(r))
+  if len(records) > 16:
+    print(f"... {len(records) - 16} more in {out / 'metrics.json'}")
+
+
 def check_common(args):
   """Options of both modes; fills in the defaults of those whose absence is checked."""
   if args.video_seconds is not None and args.video is None:
@@ -180,14 +192,8 @@ def main_checkpoint(args):
   t0 = time.perf_counter()
   records, _ = replay.evaluate(saved, learners, insts, args.duration, engine=args.engine, timestep=args.timestep)
   wall = time.perf_counter() - t0
-  (out / "metrics.json").write_text(json.dumps(records, indent=1, default=cli.json_default))
-  write_csv(out / "metrics.csv", records)
-  n_ok = sum(not r["fell"] for r in records)
-  print(f"walked the full {args.duration:g} s: {n_ok}/{len(records)} in {wall:.1f} s wall")
-  for r in records[:16]:
-    print(f"  learner {r['learner']:4d}" + cli.format_metrics(r)[1:])
-  if len(records) > 16:
-    print(f"... {len(records) - 16} more in {out / 'metrics.json'}")
+  write_records(out, records, args.duration, wall,
+                lambda r: f"  learner {r['learner']:4d}" + cli.format_metrics(r)[1:])
 
   if "mass_scale" in swept and "length_scale" in swept:
     g2 = {n: swept[n] for n in ("mass_scale", "length_scale")}
@@ -286,14 +292,7 @@ def main(argv=None):
     records = [reference.walk_c(inst, args.duration, timestep=args.timestep)[0] for inst in instances]
     series = None
   wall = time.perf_counter() - t0
-  (out / "metrics.json").write_text(json.dumps(records, indent=1, default=cli.json_default))
-  write_csv(out / "metrics.csv", records)
-  n_ok = sum(not r["fell"] for r in records)
-  print(f"walked the full {args.duration:g} s: {n_ok}/{len(records)} in {wall:.1f} s wall")
-  for r in records[:16]:
-    print(cli.format_metrics(r))
-  if len(records) > 16:
-    print(f"... {len(records) - 16} more in {out / 'metrics.json'}")
+  write_records(out, records, args.duration, wall, cli.format_metrics)
   if series is not None:
     k = args.plot_instance
     one = cli.take(series, k)

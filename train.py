@@ -92,6 +92,9 @@ def parser(suppress: bool = False):
                        "wall-time limit act between chunks")
   ap.add_argument("--max-wall-seconds", type=float, default=None,
                   help="stop after this much wall time; learners not done then count as not reached")
+  ap.add_argument("--frozen-walk", choices=["on", "off"], default="on",
+                  help="on: at the end, every learner's final greedy policy walks the target with learning off "
+                       "(summary.json frozen_*); off: skip it (a run's results are otherwise the same)")
   ap.add_argument("--log-learner", type=int, default=0, help="learner whose actions are plotted per trial (Fig. 6)")
   cli.add_swept_args(ap, LEARN_SWEPT)
   if suppress:
@@ -281,7 +284,7 @@ def main(argv=None):
   # Every learner's final greedy policy walks with learning off: the weights a learner ends with
   # are not those of the trial that walked (it learns during that trial too).
   t = time.perf_counter()
-  frozen = replay.frozen(cfg, who, ln.agent, args.devices)
+  frozen = replay.frozen(cfg, who, ln.agent, args.devices) if args.frozen_walk == "on" else None
   info["frozen_walk_wall_s"] = time.perf_counter() - t
   records = experiment.summary(cfg, who, ln, info["dt"], frozen)
   if jax.process_count() > 1:  # each process's share: the learners on its devices
@@ -300,7 +303,7 @@ def main(argv=None):
     by_cond[condition_label(inst, swept)] = dict(
         condition=dataclasses.asdict(inst), **stats.describe(ttt, cfg.max_trials, within=90),
         mean_speed_mps=float(np.mean([records[k]["mean_speed_mps"] for k in ks if records[k]["success"]] or [np.nan])),
-        frozen_success=float(np.mean([records[k]["frozen_success"] for k in ks])), learners=ks)
+        frozen_success=float(np.mean([records[k]["frozen_success"] for k in ks])) if frozen else None, learners=ks)
     if cfg.target == "frozen":  # the same statistics of the trials to a walking frozen policy
       extra = [records[k]["trials_to_frozen"] - records[k]["trials_to_target"] for k in ks
                if records[k]["trials_to_frozen"] is not None]
@@ -316,7 +319,8 @@ def main(argv=None):
         f"{info['frozen_walk_wall_s']:.0f} s")
   for label, s in by_cond.items():
     print(f"  {label:30s} reached {cfg.target_s:g} s: {s['success']:.0%}  median {s['median']:g}  p90 {s['p90']:g} "
-          f"trials (censored at {cfg.max_trials} + 1); frozen policy walks {cfg.target_s:g} s: {s['frozen_success']:.0%}")
+          f"trials (censored at {cfg.max_trials} + 1)"
+          + (f"; frozen policy walks {cfg.target_s:g} s: {s['frozen_success']:.0%}" if frozen else ""))
     if "frozen_target" in s:
       f = s["frozen_target"]
       print(f"  {'':30s} frozen target: {f['success']:.0%}  median {f['median']:g}  p90 {f['p90']:g} trials; "

@@ -252,7 +252,7 @@ def test_eval_missing_checkpoint(tmp_path):
 
 # --- train.py: resume after kill -9, refusals -----------------------------------------------------
 
-ARGV = ["--num-seeds", "1", "--max-trials", "5", "--chunk-seconds", "1", "--checkpoint-every", "1",
+ARGV = ["--num-seeds", "1", "--max-trials", "5", "--chunk-seconds", "1", "--checkpoint-every", "1", "--frozen-walk", "off",
         "--robot", "spring_flamingo", "--ankle-control", "on,off"]
 
 

@@ -315,8 +315,11 @@ def test_implementation_refused(monkeypatch, no_compile, change, needle):
 
 
 def test_implementations_valid():
-  for name in learn.IMPLEMENTATIONS:
-    learn.Config(implementation=name).validate()
+  """Each implementation validates with the default layout (one that tiles ẋ_d too: a fourth width)."""
+  for name, impl in learn.IMPLEMENTATIONS.items():
+    base = learn.CmacLayout()
+    layout = dataclasses.replace(base, width=(*base.width, 0.4)) if impl.commanded else base
+    learn.Config(implementation=name, cmac=layout).validate()
 
 
 def test_num_seeds_refused():
