@@ -14,18 +14,12 @@ import pytest
 import eval as eval_cli
 import train
 from mjxbiped import agent, checkpoint, experiment, learn, replay, speed, tracking, walk
+from test_learn import _ev  # scripted stride events, as the credit tests use them
 
 S3 = learn.IMPLEMENTATIONS["s3"]
 S3_SPEED = learn.IMPLEMENTATIONS["s3_speed"]
 BOUNDS = S3_SPEED.bounds
 HP = agent.Hyper(alpha=jnp.float32(1.0), gamma=jnp.float32(0.0), epsilon=jnp.float32(0.0), r_fail=jnp.float32(-1.0))
-
-
-def _ev(start=False, crossed=False, speed_=0.7, vpcom=0.7):
-  f = jnp.float32
-  return learn.ctl.Events(stride_start=jnp.bool_(start), obs=learn.ctl.StrideObs(f(speed_), f(0.1), f(0.2)),
-                          touchdown=jnp.bool_(False), step_length=f(0.0), vpcom_speed=f(vpcom),
-                          crossed=jnp.bool_(crossed))
 
 
 def _credit(impl, script, in_force):
@@ -52,11 +46,11 @@ def test_reward_uses_the_strides_own_desired_speed():
   script = [
       (_ev(start=True), v[0]),                # 0: stride 0 (standing start): action 0
       (_ev(start=True), v[1]),                # 1: stride 1: action 1; action 0 waits
-      (_ev(crossed=True, speed_=0.55), v[2]),  # 2: COM over action 0's foot: −0.025
+      (_ev(crossed=True, speed=0.55), v[2]),  # 2: COM over action 0's foot: −0.025
       (_ev(), v[3]),
       (_ev(start=True), v[4]),                # 4: stride 2 at 0.9: action 2; action 1 waits
-      (_ev(crossed=True, speed_=0.6), v[5]),   # 5: COM over action 1's foot
-      (_ev(start=True, crossed=True, speed_=0.8), v[6]),  # 6: action 3; action 2's foot at once
+      (_ev(crossed=True, speed=0.6), v[5]),   # 5: COM over action 1's foot
+      (_ev(start=True, crossed=True, speed=0.8), v[6]),  # 6: action 3; action 2's foot at once
   ]
   assert _credit(S3_SPEED, script, v) == [(2, 0, -0.025), (5, 1, -0.05), (6, 2, -0.05)]
   assert _credit(S3, script, v) == [(2, 0, -0.025), (5, 1, -0.15), (6, 2, -0.05)]
