@@ -2,8 +2,8 @@
 
 GL backend: MUJOCO_GL if set, else EGL then OSMesa, each probed in a fresh process (PyOpenGL fixes
 its platform once per process, so a failed one cannot be swapped for another in-process). Frames are
-piped as raw RGB into an `ffmpeg` binary (on PATH, else imageio-ffmpeg's, a dependency). Without GL
-or an encoder, `render_video` raises `VideoUnavailable` saying what is missing.
+encoded by imageio-ffmpeg's writer (its own static ffmpeg, or the one IMAGEIO_FFMPEG_EXE names).
+Without GL or an encoder, `render_video` raises `VideoUnavailable` saying what is missing.
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ import importlib
 import itertools
 import os
 import pathlib
-import shutil
 import subprocess
 import sys
 import tempfile
 
+import imageio_ffmpeg
 import mujoco
 import numpy as np
 from mujoco.rendering.classic import gl_context
@@ -53,11 +53,11 @@ def gl_available() -> str | None:
 
 
 def _ffmpeg() -> str | None:
+  """The ffmpeg binary imageio-ffmpeg would use; None if it has none."""
   try:
-    import imageio_ffmpeg  # optional
-    return shutil.which("ffmpeg") or imageio_ffmpeg.get_ffmpeg_exe()
-  except (ImportError, RuntimeError):  # not installed, or its binary missing
-    return shutil.which("ffmpeg")
+    return imageio_ffmpeg.get_ffmpeg_exe()
+  except RuntimeError:
+    return None
 
 
 def encoder_available() -> bool:
@@ -110,34 +110,24 @@ def render_video(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, widt
     raise ValueError(f"video: qpos must be (T > 0, {model.nq}), got {qpos.shape}")
   if not fps > 0 or width % 2 or height % 2:
     raise ValueError(f"video: need fps > 0 and even width, height; got {fps}, {width}x{height}")
-  exe = _ffmpeg()
-  if exe is None:
-    raise VideoUnavailable("no MP4 encoder: install ffmpeg (e.g. apt-get install ffmpeg) or the "
-                           "imageio-ffmpeg package")
+  if _ffmpeg() is None:
+    raise VideoUnavailable("no MP4 encoder: imageio-ffmpeg found no ffmpeg binary; install ffmpeg "
+                           "(e.g. apt-get install ffmpeg) or set IMAGEIO_FFMPEG_EXE to one")
   images = frames(model, qpos, width, height, distance)
   first = next(images)  # GL fails here, before any file is made
   path.parent.mkdir(parents=True, exist_ok=True)
-  with tempfile.TemporaryDirectory(prefix=".video.", dir=path.parent) as tmpdir, \
-       tempfile.TemporaryFile() as log, contextlib.closing(images):
+  with tempfile.TemporaryDirectory(prefix=".video.", dir=path.parent) as tmpdir, contextlib.closing(images):
     tmp = os.path.join(tmpdir, path.name)
-    cmd = [exe, "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}",
-           "-r", f"{fps:g}", "-i", "-", "-pix_fmt", "yuv420p", "-vcodec", "libx264", "-f", "mp4", tmp]
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=log)
+    writer = imageio_ffmpeg.write_frames(tmp, (width, height), fps=fps, codec="libx264", macro_block_size=1,
+                                         ffmpeg_log_level="error")
+    writer.send(None)  # starts ffmpeg
     try:
       for image in itertools.chain([first], images):
-        proc.stdin.write(image.tobytes())
-    except BrokenPipeError:
-      pass  # ffmpeg died; its log says why
-    except BaseException:
-      proc.kill()
-      raise
+        writer.send(np.ascontiguousarray(image))
+      writer.close()  # waits for ffmpeg to finish the file
+    except OSError as e:  # ffmpeg died; imageio-ffmpeg's message carries its log
+      raise VideoUnavailable(f"ffmpeg failed: {str(e).strip().splitlines()[-1]}") from None
     finally:
-      with contextlib.suppress(BrokenPipeError):
-        proc.stdin.close()
-      proc.wait()
-    if proc.returncode != 0:
-      log.seek(0)
-      lines = log.read().decode(errors="replace").strip().splitlines() or [f"exit {proc.returncode}"]
-      raise VideoUnavailable(f"ffmpeg failed: {lines[-1]}")
+      writer.close()
     os.link(tmp, path)  # fails, rather than overwrites, if `path` appeared meanwhile
   return path

@@ -61,7 +61,7 @@ def test_unavailable_is_reported(scene, tmp_path):
 
 def test_no_gl_message(scene, tmp_path, monkeypatch):
   monkeypatch.setenv("MUJOCO_GL", "nosuchgl")
-  monkeypatch.setattr(video, "_ffmpeg", lambda: "ffmpeg")
+  monkeypatch.setattr(video, "_ffmpeg", lambda: "ffmpeg")  # an encoder, so GL is what fails
   with pytest.raises(video.VideoUnavailable, match=r"no OpenGL backend .*tried nosuchgl.*MUJOCO_GL"):
     video.render_video(*scene, tmp_path / "walk.mp4", fps=30)
   assert list(tmp_path.iterdir()) == []
