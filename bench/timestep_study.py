@@ -154,7 +154,7 @@ def gain_screen(robot: str, dts, duration: float) -> list[dict]:
   for dt in dts:
     (model, g, _, task, bounds, _), dt_ = walk.heuristic_inputs([inst] * len(names), timestep=dt)
     gains = walk._stack(gl)
-    coeffs = jnp.asarray([policies.LIP_COEFFS[robot]] * len(names), jnp.float32)
+    coeffs = jnp.asarray([robots.ROBOTS[robot].lip] * len(names), jnp.float32)
     pp = jax.vmap(policies.lip_params)(g, gains, task, coeffs)
     n = int(round(duration / dt_))
     t0 = time.perf_counter()

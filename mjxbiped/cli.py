@@ -17,7 +17,7 @@ from mjxbiped.walk import Instance
 
 # Swept options: name → (cast, default, help). Each takes `v`, `a,b,c` or `LO:HI:N`.
 SWEPT = {
-    "robot": (str, "spring_flamingo", "spring_flamingo or m2 (a list sweeps both)"),
+    "robot": (str, "spring_flamingo", f"one of {', '.join(robots.ROBOTS)} (a list sweeps them)"),
     "mass_scale": (float, "1.0", "factor on every link's mass (and inertia)"),
     "length_scale": (float, "1.0", "factor on every length (links, foot, desired hip height)"),
     "swing_time": (float, "0.3", "swing time T_s in s when it is not learned; paper range [0.2, 1.0]"),

@@ -18,49 +18,12 @@ import jax
 import jax.numpy as jnp
 
 from mjxbiped import kinematics as kin
-from mjxbiped.robots import CONTACT_RADIUS, Geometry
+from mjxbiped.robots import CONTACT_RADIUS, Gains, Geometry
 
 FOOT_X = "foot_x"  # S1: learn the swing-foot end position, swing time fixed
 SWING_TIME = "swing_time"  # S2/S3: learn the swing time, step length fixed
 CONTACT_TOL = 1e-3  # m; a heel/toe sphere this close to the floor counts as touching
 DESCENT_FLOOR = 0.05  # m below the sole: the descending swing target stops there
-
-
-class Gains(NamedTuple):
-  """Controller constants of one robot (tuned once per robot; the paper gives none)."""
-
-  k_z: float  # stance: vertical virtual spring (N/m) ...
-  b_z: float  # ... and damper (N s/m)
-  k_pitch: float  # stance: rotational spring on body pitch (N m/rad) ...
-  b_pitch: float  # ... and damper (N m s/rad)
-  k_swing: float  # swing: world-axis springs ankle ↔ trajectory point (N/m) ...
-  b_swing: float  # ... and dampers (N s/m)
-  lift: float  # l_lh: swing-foot lift height (m)
-  t_lift: float  # t1: time to reach the lift height (s)
-  v_descend: float  # swing-foot descent speed after T_swing (m/s)
-  handover: float  # double-support load hand-over after touch-down (s)
-  b_ankle: float  # B_a of eq. 4 (N s); walk.Instance.ankle_gain sets it per instance
-  k_toe: float  # K_au of eq. 5
-  k_heel: float  # K_al of eq. 6
-  k_foot: float  # foot-flat PD on the absolute foot angle (N m/rad) ...
-  b_foot: float  # ... (N m s/rad); keeps light feet from tipping
-  cancel_swing_hip: float  # 1: stance hip cancels the swing hip's reaction on the body
-
-
-# B_a (the paper gives none): 640 N s for both robots, where the clip of eq. 5–6 takes over at
-# a speed error of 0.01 m/s (SF) / 0.03 m/s (M2). A first probe's value, 20, clips only at
-# 0.33 / 0.92 m/s; raising it made every learning row faster and let S1 learn T_s 0.5 at all
-# (results/explorations/ankle_gain_exploration.json). The walking core was tuned under 20.
-GAINS = {
-    "spring_flamingo": Gains(
-        k_z=2000.0, b_z=200.0, k_pitch=300.0, b_pitch=30.0, k_swing=600.0, b_swing=20.0,
-        lift=0.04, t_lift=0.1, v_descend=1.0, handover=0.03, b_ankle=640.0, k_toe=0.5, k_heel=0.5,
-        k_foot=50.0, b_foot=1.0, cancel_swing_hip=1.0),
-    "m2": Gains(
-        k_z=2655.0, b_z=476.0, k_pitch=1019.0, b_pitch=56.0, k_swing=2302.0, b_swing=154.0,
-        lift=0.043, t_lift=0.1, v_descend=1.15, handover=0.023, b_ankle=640.0, k_toe=0.5, k_heel=0.5,
-        k_foot=50.0, b_foot=1.0, cancel_swing_hip=1.0),
-}
 
 
 class Task(NamedTuple):

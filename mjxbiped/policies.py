@@ -16,10 +16,6 @@ from mjxbiped import kinematics as kin
 from mjxbiped.controller import Gains, StrideObs, Task
 from mjxbiped.robots import Geometry
 
-# (a, b) of x_f = a v̂ + b (v̂ − ẋ_d) per robot. A first probe used (0.28, 0.10) for SF; with
-# this controller that walked at 0.60 m/s, and a = 0.20 brings SF to 0.67 m/s (a 15-point
-# batch sweep of a ∈ 0.20–0.28, b ∈ 0.05–0.15, all of which walked). M2 as in the probe.
-LIP_COEFFS = {"spring_flamingo": (0.20, 0.10), "m2": (0.186, 0.084)}
 FOOT_X_RANGE = (0.0, 0.2)  # m; the S1 action range of Table II
 
 
@@ -32,7 +28,7 @@ class LipParams(NamedTuple):
 
 
 def lip_params(g: Geometry, gains: Gains, task: Task, coeffs) -> LipParams:
-  """Policy parameters for one instance; `coeffs` = (a, b), e.g. LIP_COEFFS[robot]."""
+  """Policy parameters for one instance; `coeffs` = (a, b), the robot's `Robot.lip`."""
   return LipParams(a=coeffs[0], b=coeffs[1], omega=jnp.sqrt(kin.G / g.hip_height),
                    horizon=task.swing_time + gains.lift / gains.v_descend + gains.handover,
                    desired_speed=task.desired_speed)

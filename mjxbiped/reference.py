@@ -51,7 +51,7 @@ def walk_c(inst: Instance, duration: float, solver: str = "fast", timestep: floa
   gains = jax.tree.map(jnp.float32, inst.gains())
   task = ctl.Task(*(jnp.float32(v) for v in (inst.swing_time, inst.step_length, inst.desired_speed,
                                               inst.initial_speed, float(inst.ankle_control))))
-  pp = policies.lip_params(g, gains, task, jnp.asarray(policies.LIP_COEFFS[inst.robot], jnp.float32))
+  pp = policies.lip_params(g, gains, task, jnp.asarray(p.lip, jnp.float32))
   bounds = rollout.Bounds(*(jnp.float32(v) for v in rollout.S1_BOUNDS))
   dt = float(m.opt.timestep)
 

@@ -1,7 +1,8 @@
-"""Robot descriptions (paper Tables V and VI) → compiled MuJoCo models → one batched mjx.Model.
+"""Robots (paper Tables V and VI) → compiled MuJoCo models → one batched mjx.Model.
 
-A robot is a `RobotParams` (masses, inertias, lengths, plus mass and length scale factors).
-`build_model` adds its body tree to `assets/scene.xml` through MjSpec and lets the MuJoCo
+A robot is one `Robot` record, everything that differs between robots: masses, inertias and
+lengths (plus mass and length scale factors), its controller `Gains` and its LIP heuristic's
+coefficients. `ROBOTS` holds them by name; `register` adds another. `build_model` adds its body tree to `assets/scene.xml` through MjSpec and lets the MuJoCo
 compiler derive everything else, so each variant is a properly compiled model (editing
 `body_mass` of a compiled model would leave `body_subtreemass`, `dof_invweight0`, ... stale).
 `stack_models` turns compiled variants into one batched `mjx.Model` for `vmap`.
@@ -44,11 +45,38 @@ ACTUATORS = tuple(f"{leg}_{j}" for leg in LEGS for j in ("hip", "knee", "ankle")
 CONTACT_GEOMS = tuple(f"{leg}_{end}" for leg in LEGS for end in ("heel", "toe"))
 
 
+class Gains(NamedTuple):
+  """Controller constants of one robot (tuned once per robot; the paper gives none)."""
+
+  k_z: float  # stance: vertical virtual spring (N/m) ...
+  b_z: float  # ... and damper (N s/m)
+  k_pitch: float  # stance: rotational spring on body pitch (N m/rad) ...
+  b_pitch: float  # ... and damper (N m s/rad)
+  k_swing: float  # swing: world-axis springs ankle ↔ trajectory point (N/m) ...
+  b_swing: float  # ... and dampers (N s/m)
+  lift: float  # l_lh: swing-foot lift height (m)
+  t_lift: float  # t1: time to reach the lift height (s)
+  v_descend: float  # swing-foot descent speed after T_swing (m/s)
+  handover: float  # double-support load hand-over after touch-down (s)
+  b_ankle: float  # B_a of eq. 4 (N s); walk.Instance.ankle_gain sets it per instance
+  k_toe: float  # K_au of eq. 5
+  k_heel: float  # K_al of eq. 6
+  k_foot: float  # foot-flat PD on the absolute foot angle (N m/rad) ...
+  b_foot: float  # ... (N m s/rad); keeps light feet from tipping
+  cancel_swing_hip: float  # 1: stance hip cancels the swing hip's reaction on the body
+
+
+NOT_PHYSICAL = ("name", "gains", "lip")  # the fields of a Robot that are not positive numbers
+
+
 @dataclasses.dataclass(frozen=True)
-class RobotParams:
-  """Physical description of one planar biped (units: kg, m, kg m²)."""
+class Robot:
+  """One planar biped: its physical description (units: kg, m, kg m²), its controller gains and
+  its LIP heuristic's (a, b) of `policies.lip_foot_placement`."""
 
   name: str
+  gains: Gains
+  lip: tuple[float, float]
   body_mass: float
   thigh_mass: float
   shin_mass: float
@@ -67,7 +95,7 @@ class RobotParams:
 
   def __post_init__(self):
     for f in dataclasses.fields(self):
-      if f.name == "name":
+      if f.name in NOT_PHYSICAL:
         continue
       v = getattr(self, f.name)
       if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
@@ -79,27 +107,53 @@ class RobotParams:
           f"(ankle_height + thigh_length + shin_length = "
           f"{self.ankle_height + self.thigh_length + self.shin_length:.3f})")
 
-  def scaled(self, mass_scale: float = 1.0, length_scale: float = 1.0) -> "RobotParams":
+  def scaled(self, mass_scale: float = 1.0, length_scale: float = 1.0) -> "Robot":
     return dataclasses.replace(self, mass_scale=mass_scale, length_scale=length_scale)
 
 
-ROBOTS = {
+# B_a (the paper gives none): 640 N s for both robots, where the clip of eq. 5–6 takes over at
+# a speed error of 0.01 m/s (SF) / 0.03 m/s (M2). A first probe's value, 20, clips only at
+# 0.33 / 0.92 m/s; raising it made every learning row faster and let S1 learn T_s 0.5 at all
+# (results/explorations/ankle_gain_exploration.json). The walking core was tuned under 20.
+#
+# LIP (a, b) of x_f = a v̂ + b (v̂ − ẋ_d). A first probe used (0.28, 0.10) for SF; with this
+# controller that walked at 0.60 m/s, and a = 0.20 brings SF to 0.67 m/s (a 15-point batch
+# sweep of a ∈ 0.20–0.28, b ∈ 0.05–0.15, all of which walked). M2 as in the probe.
+SPRING_FLAMINGO = Robot(
     # Table V. Total mass 12.04 kg = body + 2 × (thigh + shin + foot).
-    "spring_flamingo": RobotParams(
-        name="spring_flamingo", body_mass=10.00, thigh_mass=0.46, shin_mass=0.31, foot_mass=0.25,
-        body_inertia=0.100, thigh_inertia=0.0125, shin_inertia=0.00949, foot_inertia=0.00134,
-        thigh_length=0.42, shin_length=0.42, ankle_height=0.04, foot_length=0.15,
-        desired_hip_height=0.74),
+    name="spring_flamingo", body_mass=10.00, thigh_mass=0.46, shin_mass=0.31, foot_mass=0.25,
+    body_inertia=0.100, thigh_inertia=0.0125, shin_inertia=0.00949, foot_inertia=0.00134,
+    thigh_length=0.42, shin_length=0.42, ankle_height=0.04, foot_length=0.15,
+    desired_hip_height=0.74,
+    gains=Gains(k_z=2000.0, b_z=200.0, k_pitch=300.0, b_pitch=30.0, k_swing=600.0, b_swing=20.0,
+                lift=0.04, t_lift=0.1, v_descend=1.0, handover=0.03, b_ankle=640.0, k_toe=0.5, k_heel=0.5,
+                k_foot=50.0, b_foot=1.0, cancel_swing_hip=1.0),
+    lip=(0.20, 0.10))
+
+M2 = Robot(
     # Table VI, pitch (y) axis. Total mass 25.00 kg.
-    "m2": RobotParams(
-        name="m2", body_mass=12.82, thigh_mass=2.74, shin_mass=2.69, foot_mass=0.66,
-        body_inertia=0.230, thigh_inertia=0.0443, shin_inertia=0.0542, foot_inertia=0.00152,
-        thigh_length=0.432, shin_length=0.432, ankle_height=0.0764, foot_length=0.20,
-        desired_hip_height=0.84),
-}
+    name="m2", body_mass=12.82, thigh_mass=2.74, shin_mass=2.69, foot_mass=0.66,
+    body_inertia=0.230, thigh_inertia=0.0443, shin_inertia=0.0542, foot_inertia=0.00152,
+    thigh_length=0.432, shin_length=0.432, ankle_height=0.0764, foot_length=0.20,
+    desired_hip_height=0.84,
+    gains=Gains(k_z=2655.0, b_z=476.0, k_pitch=1019.0, b_pitch=56.0, k_swing=2302.0, b_swing=154.0,
+                lift=0.043, t_lift=0.1, v_descend=1.15, handover=0.023, b_ankle=640.0, k_toe=0.5, k_heel=0.5,
+                k_foot=50.0, b_foot=1.0, cancel_swing_hip=1.0),
+    lip=(0.186, 0.084))
+
+ROBOTS = {r.name: r for r in (SPRING_FLAMINGO, M2)}
 
 
-def get_robot(name: str, mass_scale: float = 1.0, length_scale: float = 1.0) -> RobotParams:
+def register(robot: Robot) -> Robot:
+  """Adds `robot` to ROBOTS under its name (then `--robot NAME` and `walk.Instance(robot=NAME)`
+  run it); refuses a name already taken."""
+  if robot.name in ROBOTS:
+    raise ValueError(f"robot: {robot.name!r} is already registered")
+  ROBOTS[robot.name] = robot
+  return robot
+
+
+def get_robot(name: str, mass_scale: float = 1.0, length_scale: float = 1.0) -> Robot:
   """The named robot at the given scales; refuses unknown names and non-positive scales."""
   if name not in ROBOTS:
     raise ValueError(f"robot: unknown robot {name!r}; known: {', '.join(ROBOTS)}")
@@ -129,7 +183,7 @@ class Geometry(NamedTuple):
   hip_height: jax.Array  # desired hip height
 
 
-def geometry(p: RobotParams, xp=jnp) -> Geometry:
+def geometry(p: Robot, xp=jnp) -> Geometry:
   """The scaled geometry of `p` (float32 for the controller; `xp=np` gives float64)."""
   s, m = p.length_scale, p.mass_scale
   foot = p.foot_length * s
@@ -160,7 +214,7 @@ def check_timestep(timestep: float | None) -> float | None:
   return float(timestep)
 
 
-def build_model(p: RobotParams, timestep: float | None = None) -> mujoco.MjModel:
+def build_model(p: Robot, timestep: float | None = None) -> mujoco.MjModel:
   """Compiles robot `p` into the scene: planar base (slide x, slide z, hinge pitch), two legs.
 
   `timestep`: the physics time step (s); None keeps the scene's (assets/scene.xml).

@@ -30,15 +30,15 @@ class Instance:
   initial_speed: float = 0.4
   desired_speed: float = 0.7
   ankle_control: bool = True
-  ankle_gain: float | None = None  # B_a of eq. 4 (N s); None: the robot's (controller.GAINS)
+  ankle_gain: float | None = None  # B_a of eq. 4 (N s); None: the robot's (robots.Robot.gains)
 
   def __post_init__(self):
-    if self.ankle_gain is None and self.robot in ctl.GAINS:
-      object.__setattr__(self, "ankle_gain", ctl.GAINS[self.robot].b_ankle)
+    if self.ankle_gain is None and self.robot in robots.ROBOTS:
+      object.__setattr__(self, "ankle_gain", robots.ROBOTS[self.robot].gains.b_ankle)
 
-  def gains(self) -> ctl.Gains:
+  def gains(self) -> robots.Gains:
     """The robot's controller gains with this instance's ankle gain."""
-    return ctl.GAINS[self.robot]._replace(b_ankle=float(self.ankle_gain))
+    return robots.ROBOTS[self.robot].gains._replace(b_ankle=float(self.ankle_gain))
 
   def validate(self):
     """Refuses bad settings with a message naming the field (before anything compiles)."""
@@ -102,7 +102,7 @@ def heuristic_inputs(instances: Sequence[Instance], timestep: float | None = Non
   """Arguments of `rollout.simulate`'s function for the LIP heuristic, and the time step
   (`timestep` as in `build_batch`)."""
   model, g, gains, task, dt = build_batch(instances, timestep)
-  coeffs = jnp.asarray([policies.LIP_COEFFS[i.robot] for i in instances], jnp.float32)
+  coeffs = jnp.asarray([robots.ROBOTS[i.robot].lip for i in instances], jnp.float32)
   pp = jax.vmap(policies.lip_params)(g, gains, task, coeffs)
   return (model, g, gains, task, bounds(len(instances)), pp), dt
 

@@ -23,7 +23,7 @@ def _task(**kw):
 @pytest.fixture(scope="module")
 def setup():
   g = robots.geometry(robots.get_robot(ROBOT))
-  gains = jax.tree.map(jnp.float32, ctl.GAINS[ROBOT])
+  gains = jax.tree.map(jnp.float32, robots.ROBOTS[ROBOT].gains)
   task = _task()
   stand, _ = ctl.standing_start(g, task)
   lifted = {}

@@ -1,8 +1,8 @@
 """MJX (float32) against C MuJoCo (float64) on Spring Flamingo walking off its standing start.
 
 The torque sequence is recorded once from C MuJoCo running the walking controller closed loop
-(task: T_s 0.3 s, step 0.3 m, ẋ_d 0.7 m/s, start 0.4 m/s, ankle control on with B_a 20 N s,
-the gain the tolerances below were measured under; LIP foot placement)
+(task: T_s 0.3 s, step 0.3 m, ẋ_d 0.7 m/s, start 0.4 m/s, ankle control on with the robot's
+own gains, B_a 640 N s; LIP foot placement)
 for 200 steps of 2 ms: double support, lift-off of the left foot (~step 22), right single
 support, left touch-down (~step 180). Both simulators then get exactly these torques:
 
@@ -36,11 +36,6 @@ FAST_WINDOW = 150  # open-loop comparison window of the fast options: single sup
 
 def _task():
   return ctl.Task(*(jnp.float32(v) for v in (0.3, 0.3, 0.7, 0.4, 1.0)))
-
-# The reference trajectory's B_a (a first probe's value; the default is now 640). At
-# 640 the touch-down is harder and the converged test's qpos check sees 8.7e-6 at 3 of 1800
-# elements (steps 179 and 197) against its 1e-6: not re-measured and re-asserted yet.
-REFERENCE_B_ANKLE = 20.0
 
 @pytest.fixture(scope="module")
 def setup():
@@ -76,8 +71,8 @@ def _c_states(m, qpos0, qvel0, torques=None, controller=None):
 def recorded(setup):
   """The walking controller closed loop in C MuJoCo (model options): the torque sequence."""
   p, g, task, qpos0, qvel0 = setup
-  gains = ctl.Gains(*(jnp.float32(v) for v in ctl.GAINS[ROBOT]._replace(b_ankle=REFERENCE_B_ANKLE)))
-  pp = policies.lip_params(g, gains, task, jnp.asarray(policies.LIP_COEFFS[ROBOT], jnp.float32))
+  gains = jax.tree.map(jnp.float32, p.gains)  # the robot's own, B_a included
+  pp = policies.lip_params(g, gains, task, jnp.asarray(p.lip, jnp.float32))
   m = robots.build_model(p)
   step = jax.jit(functools.partial(ctl.step, ctl.FOOT_X, policy=lambda o: policies.lip_foot_placement(pp, o),
                                    dt=float(m.opt.timestep)))
@@ -129,7 +124,7 @@ def converged(setup, recorded):
   m = reference.default_solver(robots.build_model(p))
   c = _c_states(m, qpos0, qvel0, torques=recorded["ctrl"])
   open_loop, forced = _mjx_runs(m, c, qpos0, qvel0)
-  return c, open_loop, forced
+  return c, open_loop, forced, m
 
 
 def test_model_options_are_the_scene_fast_options():
@@ -196,23 +191,47 @@ def test_mjx_rollout_matches_c_fast_options(fast):
   assert cq[FAST_WINDOW - 1, 0] - cq[0, 0] > 0.1
 
 
+def _mjx_step_f64(m, c, k):
+  """(qpos, qvel) after one float64 mjx.step from C's state k."""
+  with jax.enable_x64(True):
+    mx = reference._wide(mjx.put_model(m))
+    d = mjx.make_data(mx).replace(**{f: jnp.asarray(c[n][k], jnp.float64) for f, n in
+                                     (("qpos", "qpos"), ("qvel", "qvel"), ("qacc_warmstart", "warm"), ("ctrl", "ctrl"))})
+    d = jax.jit(mjx.step)(mx, d)
+    return np.asarray(d.qpos), np.asarray(d.qvel)
+
+
 def test_mjx_step_matches_c_converged_options(converged):
-  """One mjx.step from each C state, converged options: float32 rounding at every step, the
-  touch-down included (measured median qvel 2.7e-6, max 1.3e-4 at the impact; qpos ≤ 3e-7);
-  asserted qvel 5e-4, qpos 1e-6."""
-  c, _, (q, v) = converged
-  assert_allclose(q, c["qpos"][1:], rtol=0, atol=1e-6)
-  assert_allclose(v, c["qvel"][1:], rtol=0, atol=5e-4)
+  """One mjx.step from each C state, converged options.
+
+  Float32 rounding: measured median qvel 2.7e-6, and qvel ≤ 6e-5 / qpos ≤ 1.2e-7 at 198 of the
+  200 steps, the touch-down included. At the other two the right foot's ankle spins (9.8 rad/s
+  on its toe alone at step 180, 30 rad/s with the foot off the floor at step 198) and MJX's
+  float32 solve is off by qvel 4.3e-3 / 7.6e-4, qpos 8.7e-6 / 1.5e-6 (at B_a 20 these steps
+  are gentler: max qvel 1.5e-4, qpos 3e-7). MJX in float64 from the same states equals C there
+  to 1.4e-13: float32 arithmetic, not a model difference. Asserted: ≥ 99 % of steps within
+  the float32 bounds qvel 5e-4 / qpos 1e-6; every step within qvel 1e-2 / qpos 2e-5 (bounds
+  chosen at 2.3× the measured worst); float64 MJX at the two worst steps within 1e-9 of C."""
+  c, _, (q, v), m = converged
+  eq = np.abs(q - c["qpos"][1:]).max(1)
+  ev = np.abs(v - c["qvel"][1:]).max(1)
+  assert np.mean((eq < 1e-6) & (ev < 5e-4)) >= 0.99, (np.sort(ev)[-5:], np.sort(eq)[-5:])
+  assert_allclose(q, c["qpos"][1:], rtol=0, atol=2e-5)
+  assert_allclose(v, c["qvel"][1:], rtol=0, atol=1e-2)
+  for k in np.argsort(ev)[-2:]:
+    q64, v64 = _mjx_step_f64(m, c, k)
+    assert_allclose(q64, c["qpos"][k + 1], rtol=0, atol=1e-9, err_msg=str(k))
+    assert_allclose(v64, c["qvel"][k + 1], rtol=0, atol=1e-9, err_msg=str(k))
 
 
 def test_mjx_rollout_matches_c_converged_options(converged):
   """Open loop under the recorded torques, converged options, all 200 steps (touch-down
-  included): measured qpos error 1.6e-5, qvel 4.7e-4 at step 200; asserted qpos atol 3e-4 (m,
-  rad), qvel 5e-3 — float32 rounding amplified by the open-loop dynamics, not a model
-  difference. The left foot lands here too, and (torques recorded under the fast options, replayed open
+  included): measured qpos error 7.8e-5, qvel 4.3e-3 (the second from the step-180 error of
+  the test above; at B_a 20: 1.2e-5, 2.5e-4); asserted qpos atol 3e-4 (m, rad), qvel 5e-3 —
+  float32 rounding amplified by the open-loop dynamics, not a model difference. The left foot lands here too, and (torques recorded under the fast options, replayed open
   loop) the right foot's contact breaks and re-forms from step ~158, so impact, lift-off and
   re-contact are all part of the comparison."""
-  c, (q, v), _ = converged
+  c, (q, v), _, _ = converged
   assert c["contact"][TOUCHDOWN_AFTER:, 2:].any()
   assert_allclose(q, c["qpos"][1:], rtol=0, atol=3e-4)
   assert_allclose(v, c["qvel"][1:], rtol=0, atol=5e-3)

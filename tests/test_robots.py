@@ -272,3 +272,35 @@ def test_build_batch_refuses_before_compiling(no_compile):
     walk.build_batch([good, walk.Instance(robot=M2, length_scale=-1.0)])
   with pytest.raises(ValueError, match="robot"):
     walk.build_batch([good, walk.Instance(robot="atlas")])
+
+
+# -- a robot of one's own ----------------------------------------------------------------------
+
+@pytest.fixture
+def long_legs():
+  """Spring Flamingo with longer, heavier legs under its own name, registered for one test."""
+  robot = robots.register(dataclasses.replace(
+      robots.SPRING_FLAMINGO, name="sf_long_legs", thigh_length=0.46, shin_length=0.44, thigh_mass=0.6,
+      shin_mass=0.4, desired_hip_height=0.78))
+  yield robot
+  del robots.ROBOTS[robot.name]
+
+
+def test_a_registered_robot_compiles_and_walks(long_legs):
+  """One record defines a robot (body, gains, LIP coefficients): once registered, its name runs
+  through the normal API: its model holds its own lengths and masses, and the LIP heuristic
+  walks it (1 s) at its own hip height."""
+  name = long_legs.name
+  m = robots.build_model(robots.get_robot(name))
+  assert_allclose(m.body_pos[_body(m, "r_shin")], [0, 0, -0.46], rtol=0, atol=1e-12)
+  assert_allclose(m.body_pos[_body(m, "r_foot")], [0, 0, -0.44], rtol=0, atol=1e-12)
+  assert_allclose(m.body_subtreemass[1], 10.0 + 2 * (0.6 + 0.4 + 0.25), rtol=1e-12)
+  inst = walk.Instance(robot=name)
+  assert inst.gains() == robots.SPRING_FLAMINGO.gains
+  (r,), _ = walk.run_heuristic([inst], 1.0, record_every=0)
+  assert r["robot"] == name and not r["fell"] and r["walked_s"] == pytest.approx(1.0), r
+  assert abs(r["mean_hip_height_m"] - 0.78) < 0.03, r
+  with pytest.raises(ValueError, match="already registered"):
+    robots.register(long_legs)
+  with pytest.raises(ValueError, match=f"unknown robot 'atlas'; known: .*{name}"):
+    walk.Instance(robot="atlas").validate()

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 import eval as eval_cli
-from mjxbiped import controller as ctl
-from mjxbiped import walk
+from mjxbiped import robots, walk
 
 DURATION = 4.0
 
@@ -54,10 +53,10 @@ def test_ankle_gain_reaches_the_physics():
   """--ankle-gain sets B_a per instance; its default is the robot's configured gain."""
   insts = [walk.Instance(), walk.Instance(ankle_gain=160.0), walk.Instance(robot="m2")]
   _, _, gains, _, _ = walk.build_batch(insts)
-  np.testing.assert_array_equal(gains.b_ankle, [ctl.GAINS["spring_flamingo"].b_ankle, 160.0, ctl.GAINS["m2"].b_ankle])
+  np.testing.assert_array_equal(gains.b_ankle, [robots.SPRING_FLAMINGO.gains.b_ankle, 160.0, robots.M2.gains.b_ankle])
   for inst, k in zip(insts, range(3)):
     assert inst.gains().b_ankle == gains.b_ankle[k]
-    assert inst.gains()._replace(b_ankle=0.0) == ctl.GAINS[inst.robot]._replace(b_ankle=0.0)
+    assert inst.gains()._replace(b_ankle=0.0) == robots.ROBOTS[inst.robot].gains._replace(b_ankle=0.0)
   records, _ = walk.run_heuristic(insts[:2], 1.0, record_every=0)
   assert records[0]["distance_m"] != records[1]["distance_m"]
 
