@@ -18,12 +18,13 @@ from mjxbiped import cmac
 
 
 class Hyper(NamedTuple):
-  """Per-learner hyperparameters (array leaves: sweepable across a batch)."""
+  """Hyperparameters, the same for every learner of a batch: static numbers (constants of the
+  compiled program), from the learning configuration and the task's table row."""
 
-  alpha: jax.Array  # step size; each of the n_tilings active weights moves by α δ / n_tilings
-  gamma: jax.Array  # discount rate, in [0, 1)
-  epsilon: jax.Array  # exploration probability (0: greedy)
-  r_fail: jax.Array  # R_f, the failure reward (< 0)
+  alpha: float  # step size; each of the n_tilings active weights moves by α δ / n_tilings
+  gamma: float  # discount rate, in [0, 1)
+  epsilon: float  # exploration probability (0: greedy)
+  r_fail: float  # R_f, the failure reward (< 0)
 
 
 class AgentState(NamedTuple):
@@ -34,7 +35,7 @@ class AgentState(NamedTuple):
 
 def optimizer(spec: cmac.Spec, alpha) -> optax.GradientTransformation:
   """SGD with step α / n_tilings on the gathered active weights: Q(x, a) moves by α δ."""
-  return optax.sgd(alpha / spec.n_tilings)
+  return optax.sgd(jnp.float32(alpha) / spec.n_tilings)  # in float32, as the weights
 
 
 OFFSETS = {"random": cmac.random_offsets, "lattice": cmac.lattice_offsets}

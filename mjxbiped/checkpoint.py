@@ -94,36 +94,10 @@ class Checkpoints:
       raise CheckpointError(f"{self.directory / str(step)}: checkpoint format {found!r}, this version reads {FORMAT}")
     return meta
 
-  def restore_part(self, prefix: str, like, step: int | None = None):
-    """The part of the saved state at path `prefix` (e.g. ".agent"), shaped like `like`, of
-    `step` (default: the latest). Read by path, so the rest of the state may have another
-    structure (e.g. written before a learner field was added): evaluation needs only this part."""
-    step = self.latest() if step is None else step
-    meta = self.meta(step)
-    where = self.directory / str(step)
-    leaves, treedef = jax.tree.flatten(like)
-    wanted = [prefix + jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(like)[0]]
-    missing = [w for w in wanted if w not in meta["paths"]]
-    if missing:
-      raise CheckpointError(f"{where} holds no {', '.join(missing)}: written by an incompatible version")
-    try:
-      cpu = jax.sharding.SingleDeviceSharding(jax.devices("cpu")[0])
-      saved = ocp.StandardCheckpointHandler().metadata(where / "state")
-      abstract = {k: jax.ShapeDtypeStruct(m.shape, m.dtype, sharding=cpu) for k, m in saved.items()}
-      got = self._mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract))).state
-    except Exception as e:  # noqa: BLE001
-      raise CheckpointError(f"{where}: state unreadable (corrupt or truncated): {type(e).__name__}") from None
-    out = []
-    for w, x in zip(wanted, leaves):
-      v = got.get(f"{meta['paths'].index(w):04d}") if x.size else x
-      if v is None or v.shape != x.shape:
-        raise CheckpointError(f"{where}: {w} has shape {None if v is None else v.shape}, expected {x.shape}")
-      out.append(v)
-    return jax.tree.unflatten(treedef, out), meta
-
   def restore(self, like, run: dict | None = None, step: int | None = None):
     """(tree shaped like `like`, metadata) of `step` (default: the latest). Refuses a
-    checkpoint of another run (`run` differs from the saved fingerprint) or other versions."""
+    checkpoint of another run (`run` differs from the saved fingerprint), of other versions or
+    of another structure of state."""
     step = self.latest() if step is None else step
     meta = self.meta(step)
     where = self.directory / str(step)
@@ -135,21 +109,52 @@ class Checkpoints:
     if meta["versions"] != versions():
       diff = [f"{p} {meta['versions'].get(p)} (now {v})" for p, v in versions().items() if meta["versions"].get(p) != v]
       raise CheckpointError(f"{where} was written with other versions: {', '.join(diff)}")
-    arrays, paths = _flat(like)
+    paths = _flat(like)[1]
     if meta["paths"] != paths:
       raise CheckpointError(f"{where} holds another structure of state ({len(meta['paths'])} leaves, expected "
                             f"{len(paths)}): written by an incompatible version")
-    abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), arrays)
+    return self._read(step, meta, "", like), meta
+
+  def restore_part(self, prefix: str, like, step: int | None = None):
+    """The part of the saved state at path `prefix` (e.g. ".agent"), shaped like `like`, of
+    `step` (default: the latest), and the metadata. Read by path, so the rest of the state may
+    have another structure (e.g. written before a learner field was added): evaluation needs
+    only this part."""
+    step = self.latest() if step is None else step
+    meta = self.meta(step)
+    return self._read(step, meta, prefix, like), meta
+
+  def _read(self, step: int, meta: dict, prefix: str, like):
+    """The leaves of `like` read by their paths under `prefix` from `step` (whose metadata is
+    `meta`), onto `like`'s shardings; keys wrapped as `like`'s, empty leaves taken from `like`."""
+    where = self.directory / str(step)
+    leaves = jax.tree_util.tree_flatten_with_path(like)[0]
+    saved_at = {p: f"{i:04d}" for i, p in enumerate(meta["paths"])}
+    wanted = [prefix + jax.tree_util.keystr(p) for p, _ in leaves]
+    missing = [w for w in wanted if w not in saved_at]
+    if missing:
+      raise CheckpointError(f"{where} holds no {', '.join(missing)}: written by an incompatible version")
+    data = {saved_at[w]: jax.random.key_data(x) if _is_key(x) else x for w, (_, x) in zip(wanted, leaves) if x.size}
+    try:
+      saved = ocp.StandardCheckpointHandler().metadata(where / "state")
+    except Exception as e:  # noqa: BLE001
+      raise CheckpointError(f"{where}: state unreadable (corrupt or truncated): {type(e).__name__}") from None
+    for w, (_, x) in zip(wanted, leaves):
+      k = saved_at[w]
+      if x.size and (k not in saved or tuple(saved[k].shape) != data[k].shape):
+        raise CheckpointError(f"{where}: {w} has shape {saved[k].shape if k in saved else None}, expected {x.shape}")
+    # Orbax restores every saved array: the rest go to the CPU.
+    cpu = jax.sharding.SingleDeviceSharding(jax.devices("cpu")[0])
+    abstract = {k: jax.ShapeDtypeStruct(m.shape, m.dtype, sharding=cpu) for k, m in saved.items()}
+    abstract.update({k: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding) for k, x in data.items()})
     try:
       got = self._mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract))).state
     except Exception as e:  # noqa: BLE001
-      raise CheckpointError(f"{where}: state unreadable (corrupt, truncated or of other shapes): "
-                            f"{type(e).__name__}") from None
-    leaves, treedef = jax.tree.flatten(like)
-    def leaf(i, x):
+      raise CheckpointError(f"{where}: state unreadable (corrupt or truncated): {type(e).__name__}") from None
+
+    def leaf(w, x):
       if not x.size:
         return x
-      v = got[f"{i:04d}"]
+      v = got[saved_at[w]]
       return jax.random.wrap_key_data(v, impl=jax.random.key_impl(x)) if _is_key(x) else v
-    out = [leaf(i, x) for i, x in enumerate(leaves)]
-    return jax.tree.unflatten(treedef, out), meta
+    return jax.tree.unflatten(jax.tree.structure(like), [leaf(w, x) for w, (_, x) in zip(wanted, leaves)])

@@ -222,9 +222,7 @@ def make(cfg: Config):
   cfg.validate()
   spec, impl = cfg.spec(), cfg.impl
   actions = jnp.asarray(impl.actions, jnp.float32)
-  def hyper():
-    f = jnp.float32
-    return agent.Hyper(alpha=f(cfg.alpha), gamma=f(impl.gamma), epsilon=f(cfg.epsilon), r_fail=f(impl.r_fail))
+  hp = agent.Hyper(alpha=cfg.alpha, gamma=impl.gamma, epsilon=cfg.epsilon, r_fail=impl.r_fail)
 
   def init(model, g, task, key) -> Learner:
     k_agent, key = jax.random.split(key)
@@ -243,7 +241,6 @@ def make(cfg: Config):
                    log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0), command=command)
 
   def step(model, g, gains, task, bounds, ln: Learner) -> Learner:
-    hp = hyper()
     dt = model.opt.timestep
     # Q(x′, ·) once per physics step serves the policy and the TD target alike; reading the
     # weights once also lets XLA update them in place instead of copying the table.

@@ -25,8 +25,7 @@ act_fn = jax.jit(jax.vmap(lambda spec, state, x, eps, key: agent.act(agent.q(spe
 
 
 def hyper(alpha=0.5, gamma=0.9, epsilon=0.0, r_fail=-1.0):
-  f = jnp.float32
-  return agent.Hyper(alpha=f(alpha), gamma=f(gamma), epsilon=f(epsilon), r_fail=f(r_fail))
+  return agent.Hyper(alpha=alpha, gamma=gamma, epsilon=epsilon, r_fail=r_fail)
 
 
 def q(state, x):

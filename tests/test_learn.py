@@ -377,7 +377,7 @@ def test_ankle_gain_is_swept():
 
 # --- credit assignment: which action each reward reaches, on scripted event sequences --------
 
-HP = agent.Hyper(alpha=jnp.float32(1.0), gamma=jnp.float32(0.9), epsilon=jnp.float32(0.0), r_fail=jnp.float32(-1.0))
+HP = agent.Hyper(alpha=1.0, gamma=0.9, epsilon=0.0, r_fail=-1.0)
 
 
 def _ev(start=False, crossed=False, speed=0.7, vpcom=0.7):

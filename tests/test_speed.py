@@ -19,7 +19,7 @@ from test_learn import _ev  # scripted stride events, as the credit tests use th
 S3 = learn.IMPLEMENTATIONS["s3"]
 S3_SPEED = learn.IMPLEMENTATIONS["s3_speed"]
 BOUNDS = S3_SPEED.bounds
-HP = agent.Hyper(alpha=jnp.float32(1.0), gamma=jnp.float32(0.0), epsilon=jnp.float32(0.0), r_fail=jnp.float32(-1.0))
+HP = agent.Hyper(alpha=1.0, gamma=0.0, epsilon=0.0, r_fail=-1.0)
 
 
 def _credit(impl, script, in_force):
