@@ -23,8 +23,8 @@ from mjxbiped import checkpoint, learn, rollout, sharding, shrinking, walk
 
 SWEPT_FIELDS = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
                 "desired_speed", "ankle_control", "ankle_gain")
-# Fields a saved run's conditions may lack, with the value those runs used: B_a was 20 N s for
-# both robots before it became an option.
+# Fields a saved run's conditions may lack (tests/fixtures/s1_b20_run's), with the value those
+# runs used: B_a was 20 N s for both robots before it became an option.
 OLD_DEFAULTS = dict(ankle_gain=20.0)
 
 
@@ -131,15 +131,12 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   chunks, steps, kept = 0, 0, {}
   if resume:
     ln, meta = checkpoints.restore(ln, run_id)
-    chunks, kept = meta["step"], meta.get("extra", {})
-    if "min_batch" not in kept:  # written before shrinking existed: go on as it ran, unshrunk
-      shrink = False
+    chunks, kept = meta["step"], meta["extra"]
     for name, given in (("min_batch", min_batch), ("tail_devices", tail_devices)):
-      if name in kept and given is not None and given != (kept[name] or 0):
+      if given is not None and given != (kept[name] or 0):
         raise ValueError(f"{name}: the run was saved with {kept[name]}, not {given}")
-    min_batch, tail_devices = kept.get("min_batch", min_batch), kept.get("tail_devices", 0)
-    tail_per_device = kept.get("tail_per_device", tail_per_device)
-    if kept.get("rows") is not None and not shrink:
+    min_batch, tail_devices, tail_per_device = kept["min_batch"], kept["tail_devices"], kept["tail_per_device"]
+    if kept["rows"] is not None and not shrink:
       raise checkpoint.CheckpointError("a checkpoint saved while the batch was shrunk resumes in one process only")
   tail = sharding.cpu_mesh(tail_devices) if tail_devices and shrink else None
   shr = shrinking.Shrinker(mesh, default_min_batch() if min_batch is None else min_batch, tail, tail_per_device)

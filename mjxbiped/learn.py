@@ -97,12 +97,12 @@ class Config:
   def from_dict(d: dict) -> "Config":
     """The inverse of `dataclasses.asdict` (e.g. of a saved config)."""
     layout = CmacLayout(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["cmac"].items()})
-    # Saved before these were options: the scene's 0.002 s, the paper's target.
+    # Saved before these were options (results/paper's checkpoints lack the target and the
+    # schedule, tests/fixtures/s1_b20_run all four): the scene's 0.002 s, the paper's target,
+    # the default schedule, and `random_offsets` (always true) for offsets "random".
     d = {"timestep": 0.002, "target": "paper", **d}
     d["command"] = speed.Drawn(**d.get("command", {}))
-    if "random_offsets" in d:  # saved before `offsets` existed, always with random offsets
-      if d.pop("random_offsets") is not True:
-        raise ValueError("config: random_offsets false (fixed regular offsets) is no longer supported")
+    if d.pop("random_offsets", False):
       d["offsets"] = "random"
     return Config(**{**d, "cmac": layout})
 

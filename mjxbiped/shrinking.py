@@ -133,12 +133,12 @@ class Shrinker:
                 tail_per_device=self.tail_per_device)
 
   def resume(self, kept: dict, chunk: int):
-    """Takes the batch a checkpoint's `held()` recorded (saved on the main mesh if it names no place)."""
-    if kept.get("rows") is not None:
-      where = kept.get("where", MAIN)
+    """Takes the batch a checkpoint's `held()` recorded."""
+    if kept["rows"] is not None:
+      where = kept["where"]
       if where == TAIL and self.tail is None:
         raise ValueError("the checkpoint was saved while the tail ran on CPU devices: resume with the same "
-                         f"--tail-devices ({kept.get('tail_devices')})")
+                         f"--tail-devices ({kept['tail_devices']})")
       self.rows, self.real, self.where = np.asarray(kept["rows"]), kept["real"], where
       self.history.append([chunk, len(self.rows), self.real, where])
 
