@@ -1,6 +1,6 @@
 """Robot models: parameters → compiled MuJoCo models → one batched mjx.Model.
 
-References: paper Tables V/VI (total masses), `RobotParams` times the scale factors (what the
+References: paper Tables V/VI (total masses), `Robot` times the scale factors (what the
 compiled model must hold), and `mjx.put_model` of each variant's own MjModel (what a slice of
 `robots.stack_models` must step like).
 """
@@ -67,7 +67,7 @@ def test_compiles_with_table_total_mass(models, name):
 @pytest.mark.parametrize("ms,ls", SCALES)
 def test_body_parameters_match_params_times_scales(models, name, ms, ls):
   """Masses, inertias (× ms·ls²), COM offsets, link lengths and contact spheres (× ls) of the
-  compiled model equal RobotParams × scales, to 1e-12 (float64 arithmetic only)."""
+  compiled model equal Robot × scales, to 1e-12 (float64 arithmetic only)."""
   m = models[(name, ms, ls)]
   p = PARAMS[name]
   mass = dict(torso=p.body_mass, thigh=p.thigh_mass, shin=p.shin_mass, foot=p.foot_mass)
