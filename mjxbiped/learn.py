@@ -97,12 +97,12 @@ class Config:
   def from_dict(d: dict) -> "Config":
     """The inverse of `dataclasses.asdict` (e.g. of a saved config)."""
     layout = CmacLayout(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["cmac"].items()})
-    # Saved before these were options: the scene's 0.002 s, the paper's target.
+    # Saved before these were options (results/paper's checkpoints lack the target and the
+    # schedule, tests/fixtures/s1_b20_run all four): the scene's 0.002 s, the paper's target,
+    # the default schedule, and `random_offsets` (always true) for offsets "random".
     d = {"timestep": 0.002, "target": "paper", **d}
     d["command"] = speed.Drawn(**d.get("command", {}))
-    if "random_offsets" in d:  # saved before `offsets` existed, always with random offsets
-      if d.pop("random_offsets") is not True:
-        raise ValueError("config: random_offsets false (fixed regular offsets) is no longer supported")
+    if d.pop("random_offsets", False):
       d["offsets"] = "random"
     return Config(**{**d, "cmac": layout})
 
@@ -222,9 +222,7 @@ def make(cfg: Config):
   cfg.validate()
   spec, impl = cfg.spec(), cfg.impl
   actions = jnp.asarray(impl.actions, jnp.float32)
-  def hyper():
-    f = jnp.float32
-    return agent.Hyper(alpha=f(cfg.alpha), gamma=f(impl.gamma), epsilon=f(cfg.epsilon), r_fail=f(impl.r_fail))
+  hp = agent.Hyper(alpha=cfg.alpha, gamma=impl.gamma, epsilon=cfg.epsilon, r_fail=impl.r_fail)
 
   def init(model, g, task, key) -> Learner:
     k_agent, key = jax.random.split(key)
@@ -243,7 +241,6 @@ def make(cfg: Config):
                    log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0), command=command)
 
   def step(model, g, gains, task, bounds, ln: Learner) -> Learner:
-    hp = hyper()
     dt = model.opt.timestep
     # Q(x′, ·) once per physics step serves the policy and the TD target alike; reading the
     # weights once also lets XLA update them in place instead of copying the table.
