@@ -87,6 +87,9 @@ def parser(suppress: bool = False):
   ap.add_argument("--target", choices=learn.TARGETS, default=None,
                   help="when a learner is done: paper (default), at its first trial walking 100 s; frozen, "
                        "once an evaluation trial after such a trial (greedy, learning off) walks 100 s too")
+  ap.add_argument("--frozen-starts", default=None, metavar="DV,...",
+                  help="with --target frozen: initial-speed offsets (m/s) of further evaluation trials that must walk "
+                       "too, e.g. -0.02,0.02 (a policy that walks from nearby starts also walks in C MuJoCo)")
   ap.add_argument("--chunk-seconds", type=float, default=10.0,
                   help="simulated seconds per jitted chunk: progress, checkpoints, batch shrinking and the "
                        "wall-time limit act between chunks")
@@ -172,7 +175,9 @@ def resolve(args):
                      epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"],
                      offsets=opt["offsets"] or base.offsets,
                      timestep=base.timestep if opt["timestep"] is None else opt["timestep"],
-                     target=opt.get("target") or base.target).validate()
+                     target=opt.get("target") or base.target,
+                     frozen_starts=() if opt.get("frozen_starts") is None
+                     else comma_list("frozen_starts", float, "comma-separated offsets in m/s")).validate()
   ns = argparse.Namespace(**{n: str(opt[n]) for n in LEARN_SWEPT if opt[n] is not None})
   conditions, swept = cli.instances_from_args(ns)
   who = experiment.Learners.grid(conditions, 1 if opt["num_seeds"] is None else opt["num_seeds"], args.first_seed)

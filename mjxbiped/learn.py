@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mjxbiped import agent, cmac
 from mjxbiped import controller as ctl
@@ -91,6 +92,11 @@ class Config:
   # "frozen", once its greedy policy walks target_s with learning off (an evaluation trial after
   # each trial that walked it), since the updates within a walking trial change the policy.
   target: str = "paper"
+  # Target "frozen": initial-speed offsets (m/s) of further evaluation trials, each from the
+  # standing start at the task's initial speed plus the offset; the learner is done once the
+  # nominal one and all of these walk target_s. A policy that walks from nearby starts also
+  # walks off the one float32 trajectory it was learned on (results/frozen_replay).
+  frozen_starts: tuple[float, ...] = ()
   command: speed.Drawn = speed.Drawn()  # the training schedule of a commanded implementation
 
   @staticmethod
@@ -102,6 +108,7 @@ class Config:
     # the default schedule, and `random_offsets` (always true) for offsets "random".
     d = {"timestep": 0.002, "target": "paper", **d}
     d["command"] = speed.Drawn(**d.get("command", {}))
+    d["frozen_starts"] = tuple(d.get("frozen_starts", ()))
     if d.pop("random_offsets", False):
       d["offsets"] = "random"
     return Config(**{**d, "cmac": layout})
@@ -132,6 +139,10 @@ class Config:
       raise ValueError(f"epsilon must lie in [0, 1], got {self.epsilon}")
     if self.target not in TARGETS:
       raise ValueError(f"target: unknown {self.target!r}; known: {', '.join(TARGETS)}")
+    if self.frozen_starts and self.target != "frozen":
+      raise ValueError("frozen_starts: further evaluation starts need the target 'frozen'")
+    if not all(np.isfinite(v) and 0 < abs(v) <= 0.2 for v in self.frozen_starts):
+      raise ValueError(f"frozen_starts: initial-speed offsets must be non-zero, within ±0.2 m/s, got {self.frozen_starts}")
     if self.offsets not in agent.OFFSETS:
       raise ValueError(f"offsets: unknown {self.offsets!r}; known: {', '.join(agent.OFFSETS)}")
     impl = self.impl
@@ -167,7 +178,7 @@ class Learner(NamedTuple):
   trial: jax.Array  # number of the current trial, from 1
   done: jax.Array  # bool: target reached or trial limit used up
   trials_to_target: jax.Array  # the first trial that reached the target; 0 if none
-  evaluating: jax.Array  # bool, target "frozen": this trial is an evaluation (greedy, no updates)
+  evaluation: jax.Array  # target "frozen": 0 while learning, k ≥ 1 in the k-th evaluation trial (greedy, no updates)
   trials_to_frozen: jax.Array  # target "frozen": learning trials until the evaluation walked; 0 if none
   curve: jax.Array  # (max_trials,) seconds walked per trial; NaN for trials not run
   last: rollout.Metrics  # metrics of the last finished trial
@@ -224,6 +235,8 @@ def make(cfg: Config):
   actions = jnp.asarray(impl.actions, jnp.float32)
   hp = agent.Hyper(alpha=cfg.alpha, gamma=impl.gamma, epsilon=cfg.epsilon, r_fail=impl.r_fail)
 
+  starts = (0.0, *cfg.frozen_starts)  # initial-speed offsets of the evaluation trials, in order
+
   def init(model, g, task, key) -> Learner:
     k_agent, key = jax.random.split(key)
     command = None
@@ -235,7 +248,7 @@ def make(cfg: Config):
     none = Pending(jnp.zeros(len(spec.low), jnp.float32), jnp.int32(0), jnp.bool_(False))
     return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.offsets), key=key,
                    pending=none, waiting=none, trial=jnp.int32(1),
-                   done=jnp.bool_(False), trials_to_target=jnp.int32(0), evaluating=jnp.bool_(False),
+                   done=jnp.bool_(False), trials_to_target=jnp.int32(0), evaluation=jnp.int32(0),
                    trials_to_frozen=jnp.int32(0),
                    curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,
                    log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0), command=command)
@@ -257,14 +270,14 @@ def make(cfg: Config):
       greedy = jnp.argmax(q_new).astype(jnp.int32)  # ties to the first action
       if cfg.epsilon > 0:  # static: a greedy learner draws no random numbers
         key, k_act = jax.random.split(ln.key)
-        a_new = jnp.where(ln.evaluating, greedy, agent.act(q_new, hp.epsilon, k_act))
+        a_new = jnp.where(ln.evaluation > 0, greedy, agent.act(q_new, hp.epsilon, k_act))
       else:
         key, a_new = ln.key, greedy
     sim, ev, fell = rollout.sim_step(impl.action, lambda *_: actions[a_new], model, g, gains, task, bounds,
                                      None, ln.sim, restart_diverged=False)  # failed trials restart below
     live = ~ln.done
     # An evaluation trial (target "frozen") walks the policy as it stands.
-    learning = live if cfg.target == "paper" else live & ~ln.evaluating
+    learning = live if cfg.target == "paper" else live & (ln.evaluation == 0)
 
     # Failure is checked at every physics step; a stride start makes the new action pending.
     with jax.named_scope("learner"):
@@ -288,21 +301,26 @@ def make(cfg: Config):
     if cfg.target == "paper":
       evaluate_next, walks_frozen = jnp.bool_(False), jnp.bool_(False)
       done = ln.done | reached | (ended & (ln.trial >= cfg.max_trials))
-    else:  # a learning trial that walked is followed by an evaluation trial of the same number
-      evaluate_next, walks_frozen = reached & learning, reached & ln.evaluating
+    else:  # a learning trial that walked is followed by evaluation trials of the same number
+      evaluate_next = reached & (ln.evaluation < len(starts))
+      walks_frozen = reached & (ln.evaluation == len(starts))
       done = ln.done | walks_frozen | (ended & ~evaluate_next & (ln.trial >= cfg.max_trials))
     last = jax.tree.map(lambda a, b: jnp.where(ended, a, b), sim.metrics, ln.last)
     # Every failure (a non-finite state included) restarts from the standing start, and so does
     # an evaluation trial; a learner that is done walks on, frozen.
     with jax.named_scope("restart"):
       restarts = fell if cfg.target == "paper" else fell | evaluate_next
-      sim = rollout.restart(model, sim, restarts)
+      at = None
+      if cfg.frozen_starts:  # static: the next evaluation's start, else the nominal one
+        off = jnp.asarray(starts)[jnp.where(evaluate_next, ln.evaluation, 0)]
+        at = ctl.standing_start(g, task._replace(initial_speed=task.initial_speed + off))
+      sim = rollout.restart(model, sim, restarts, at)
       if command is not None:
         command = speed.restart(command, restarts)
     return Learner(sim=sim, agent=ag, key=key, pending=pending, waiting=waiting,
                    trial=ln.trial + (ended & ~done & ~evaluate_next), done=done,
                    trials_to_target=jnp.where(reached & (ln.trials_to_target == 0), ln.trial, ln.trials_to_target),
-                   evaluating=jnp.where(ended, evaluate_next, ln.evaluating),
+                   evaluation=jnp.where(ended, jnp.where(evaluate_next, ln.evaluation + 1, 0), ln.evaluation),
                    trials_to_frozen=jnp.where(walks_frozen, ln.trial, ln.trials_to_frozen),
                    curve=curve, last=last, log=log, log_n=log_n, command=command)
 

@@ -87,10 +87,11 @@ def _reset_state(data: mjx.Data, fresh: mjx.Data, where) -> mjx.Data:
   return data.replace(**{f: jnp.where(where, getattr(fresh, f), getattr(data, f)) for f in STATE})
 
 
-def restart(model: mjx.Model, sim: Sim, where) -> Sim:
-  """`sim` put back at its standing start where `where` holds. Only the physics state is
-  selected: one select per Data field was about a tenth of a learner's kernels per step."""
-  fresh = start(model, sim.qpos0, sim.qvel0)
+def restart(model: mjx.Model, sim: Sim, where, at=None) -> Sim:
+  """`sim` put back at its standing start (or at the (qpos, qvel) `at`) where `where` holds.
+  Only the physics state is selected: one select per Data field was about a tenth of a
+  learner's kernels per step."""
+  fresh = start(model, *((sim.qpos0, sim.qvel0) if at is None else at))
   pick = lambda a, b: jax.tree.map(lambda u, v: jnp.where(where, v, u), a, b)
   return sim._replace(data=_reset_state(sim.data, fresh.data, where), gait=pick(sim.gait, fresh.gait),
                       metrics=pick(sim.metrics, fresh.metrics))

@@ -248,6 +248,30 @@ def test_frozen_target_finishes_at_or_after_the_papers_count(trained, frozen_tar
     assert np.all(np.isfinite(ln.curve[k, :ttf[k]])) and np.all(np.isnan(ln.curve[k, ttf[k]:]))
 
 
+def test_further_frozen_starts_finish_at_or_after_the_nominal_one(frozen_target):
+  """With evaluation trials from initial speeds v0 ± 0.05 too, a learner is done no earlier than
+  with the nominal one alone, and where it is done its policy walks from all three starts."""
+  starts = (-0.05, 0.05)
+  cfg = dataclasses.replace(CFG, target="frozen", frozen_starts=starts)
+  ln, _ = REAL_RUN(cfg, WHO, chunk_s=CHUNK_S)
+  nominal = np.asarray(frozen_target[0].trials_to_frozen)
+  ttf = np.asarray(ln.trials_to_frozen)
+  np.testing.assert_array_equal(ln.trials_to_target, frozen_target[0].trials_to_target)
+  assert np.all((ttf == 0) | ((nominal > 0) & (ttf >= nominal))), (nominal, ttf)
+  assert np.any(ttf > 0), "premise: a learner done under the further starts"
+  for dv in (0.0, *starts):
+    shifted = [dataclasses.replace(c, initial_speed=c.initial_speed + dv) for c in WHO.conditions]
+    _, walks = replay.frozen(CFG, experiment.Learners(tuple(shifted), WHO.cond, WHO.seeds), ln.agent)
+    np.testing.assert_array_equal(walks[ttf > 0], True)
+
+
+def test_frozen_starts_are_refused_without_the_frozen_target():
+  with pytest.raises(ValueError, match="frozen_starts: further evaluation starts need the target 'frozen'"):
+    dataclasses.replace(CFG, frozen_starts=(0.02,)).validate()
+  with pytest.raises(ValueError, match="non-zero, within"):
+    dataclasses.replace(CFG, target="frozen", frozen_starts=(0.0,)).validate()
+
+
 def test_summary_records_the_frozen_policy(frozen_target):
   ln, info, _, frozen = frozen_target
   records = experiment.summary(dataclasses.replace(CFG, target="frozen"), WHO, ln, info["dt"], frozen)
