@@ -135,8 +135,8 @@ def jobs(batch: int, n_steps: int, kinds, variant: str):
   per = max(1, batch // 4)
   insts = [walk.Instance(swing_time=t, initial_speed=0.0) for t in (0.2, 0.3, 0.4, 0.5) for _ in range(per)][:batch]
   insts += [insts[-1]] * (batch - len(insts))
-  args, _ = walk.heuristic_inputs(insts)
-  return throughput.jobs(batch, n_steps, kinds, (with_options(args[0], variant),) + args[1:], SWEEP_CFG)
+  (env, pp), _ = walk.heuristic_inputs(insts)
+  return throughput.jobs(batch, n_steps, kinds, (env._replace(model=with_options(env.model, variant)), pp), SWEEP_CFG)
 
 
 def measure(fns: dict, batch: int, n_steps: int, repeats: int) -> dict:

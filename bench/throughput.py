@@ -32,6 +32,7 @@ import time
 from importlib import metadata
 
 import jax
+import jax.numpy as jnp
 
 from mjxbiped import controller as ctl  # first: silences MJX's lines about warp
 from mjxbiped import learn, policies, rollout, sharding, walk
@@ -46,29 +47,30 @@ def jobs(batch: int, n_steps: int, kinds, args=None, cfg: learn.Config = learn.C
   (or the heuristic's batch inputs `args`; `cfg`: the learner of the "learn" kind)."""
   if args is None:
     args, _ = walk.heuristic_inputs([walk.Instance()] * batch)
-  model, g, gains, task, bounds, _ = args
+  env, _ = args
   out = {}
   if "raw" in kinds:
-    def tape(*a):  # the walk's torques, step by step: (batch, n_steps, 6)
-      def one(m, g, gains, task, bounds, pp):
+    def tape(env, pp):  # the walk's torques, step by step: (batch, n_steps, 6)
+      def one(env, pp):
         def body(sim, _):
-          sim, _, _ = rollout.sim_step(ctl.FOOT_X, policies.lip_foot_placement, m, g, gains, task, bounds, pp, sim)
+          sim, _, _ = rollout.sim_step(ctl.FOOT_X, policies.lip_foot_placement, env, pp, sim)
           return sim, sim.data.ctrl
-        sim = rollout.init(m, g, task)
+        sim = rollout.init(env)
         return sim.data, jax.lax.scan(body, sim, None, length=n_steps)[1]
-      return jax.vmap(one, in_axes=(model_axes(a[0]),) + (0,) * 5)(*a)
+      return jax.vmap(one, in_axes=(rollout.env_axes(env), 0))(env, pp)
 
     def raw(m, d, ctrl):
       one = lambda m, d, c: jax.lax.scan(lambda d, u: (mjx.step(m, d.replace(ctrl=u)), None), d, c)[0]
       return jax.vmap(one, in_axes=(model_axes(m), 0, 0))(m, d, ctrl)
     d0, ctrl = jax.jit(tape)(*args)
-    out["raw"] = (jax.jit(raw), (model, d0, ctrl))
+    out["raw"] = (jax.jit(raw), (env.model, d0, ctrl))
   if "walk" in kinds:
     out["walk"] = (rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n_steps), args)
   if "learn" in kinds:
     init, advance = learn.batch_fns(cfg, n_steps, donate=False)
     keys = jax.random.split(jax.random.key(0), batch)
-    out["learn"] = (advance, (model, g, gains, task, walk.bounds(batch, cfg.impl.bounds), init(model, g, task, keys)))
+    env = env._replace(bounds=rollout.Bounds(*(jnp.full((batch,), v, jnp.float32) for v in cfg.impl.bounds)))
+    out["learn"] = (advance, (env, init(env, keys)))
   return out
 
 
@@ -135,7 +137,7 @@ def main():
           + "".join(f"  {k}/raw {row[f'{k}_over_raw']:.2f}" for k in ("walk", "learn") if f"{k}_over_raw" in row),
           flush=True)
 
-  m = walk.build_batch([walk.Instance()])[0]
+  m = walk.build_batch([walk.Instance()])[0].model
   out.parent.mkdir(parents=True, exist_ok=True)
   out.write_text(json.dumps(dict(
       what="physics steps/s: raw mjx.step vs walk (controller+physics) vs learn (whole training loop)",

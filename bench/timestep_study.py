@@ -152,13 +152,13 @@ def gain_screen(robot: str, dts, duration: float) -> list[dict]:
   gl = [base._replace(**{f: getattr(base, f) * s for f, s in VARIANTS[n].items()}) for n in names]
   rows = []
   for dt in dts:
-    (model, g, _, task, bounds, _), dt_ = walk.heuristic_inputs([inst] * len(names), timestep=dt)
-    gains = walk._stack(gl)
+    (env, _), dt_ = walk.heuristic_inputs([inst] * len(names), timestep=dt)
+    env = env._replace(gains=walk._stack(gl))
     coeffs = jnp.asarray([policies.LIP_COEFFS[robot]] * len(names), jnp.float32)
-    pp = jax.vmap(policies.lip_params)(g, gains, task, coeffs)
+    pp = jax.vmap(policies.lip_params)(env.geom, env.gains, env.task, coeffs)
     n = int(round(duration / dt_))
     t0 = time.perf_counter()
-    sim, _ = rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n)(model, g, gains, task, bounds, pp)
+    sim, _ = rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n)(env, pp)
     met = rollout.summarize(jax.device_get(sim.metrics), dt_)
     wall = time.perf_counter() - t0
     for k, name in enumerate(names):

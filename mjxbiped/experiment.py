@@ -72,12 +72,11 @@ def from_fingerprint(run: dict) -> tuple[learn.Config, Learners, int, int]:
 
 
 def setup(cfg: learn.Config, who: Learners, base_seed: int = 0):
-  """Batch inputs and fresh learners: (model, g, gains, task, bounds, learners, dt)."""
-  model, g, gains, task, dt = walk.build_batch(who.instances(), cfg.timestep)
-  bounds = walk.bounds(len(who), cfg.impl.bounds)
+  """The batch's env, fresh learners and the physics time step: (env, learners, dt)."""
+  env, dt = walk.build_batch(who.instances(), cfg.timestep, cfg.impl.bounds)
   keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(base_seed), s))(jnp.asarray(who.seeds))
   init, _ = learn.batch_fns(cfg, 1)
-  return model, g, gains, task, bounds, init(model, g, task, keys), dt
+  return env, init(env, keys), dt
 
 
 def default_min_batch() -> int:
@@ -122,9 +121,8 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
   mesh = sharding.mesh(devices)
   batch = sharding.padded_size(len(who), mesh)
   shrink = jax.process_count() == 1
-  *inputs, dt = setup(cfg, who.padded(batch), base_seed)
-  *batched, ln = inputs  # model, geometry, gains, task, bounds; the learners
-  full_inputs, ln = sharding.put(tuple(batched), mesh), sharding.put(ln, mesh)
+  env, ln, dt = setup(cfg, who.padded(batch), base_seed)
+  full_env, ln = sharding.put(env, mesh), sharding.put(ln, mesh)
   chunk = max(1, int(round(chunk_s / dt)))
   advance = shrinking.Compiler(learn.batch_fns(cfg, chunk)[1])
   run_id = fingerprint(cfg, who, base_seed, chunk, batch)
@@ -143,13 +141,13 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
       raise checkpoint.CheckpointError("a checkpoint saved while the batch was shrunk resumes in one process only")
   tail = sharding.cpu_mesh(tail_devices) if tail_devices and shrink else None
   shr = shrinking.Shrinker(mesh, default_min_batch() if min_batch is None else min_batch, tail, tail_per_device)
-  full, args = None, full_inputs  # while shrunk: the whole batch on the host, and the held rows' inputs
+  full, env = None, full_env  # while shrunk: the whole batch on the host, and the held rows' env
   if kept.get("rows") is not None:
     shr.resume(kept, chunks)
     full = _to_host(ln)
-    args, ln = shr.inputs(full_inputs), _from_host(shr.learners(full))
+    env, ln = shr.inputs(full_env), _from_host(shr.learners(full))
   for size in shr.sizes_ahead(len(who)):  # the tail's programs compile while the main batch runs
-    advance.ahead(shrinking.abstract((*full_inputs, ln), size, shr.tail_mesh(size)))
+    advance.ahead(shrinking.abstract((full_env, ln), size, shr.tail_mesh(size)))
   first = chunks
   t0 = time.perf_counter()
   phases = {shrinking.MAIN: dict(chunks=0, wall_s=0.0, steps=0), shrinking.TAIL: dict(chunks=0, wall_s=0.0, steps=0)}
@@ -179,9 +177,9 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
       if move:
         full = _to_host(merged()) if full is None else merged()
         shr.take(live, *move, chunks)
-        args, ln = shr.inputs(full_inputs), _from_host(shr.learners(full))
+        env, ln = shr.inputs(full_env), _from_host(shr.learners(full))
       t = time.perf_counter()
-      ln = advance(*args, ln)
+      ln = advance(env, ln)
       chunks += 1
       steps += chunk * ln.done.shape[0]
       info, done = counts()

@@ -24,7 +24,6 @@ import jax.numpy as jnp
 from mjxbiped import agent, cmac
 from mjxbiped import controller as ctl
 from mjxbiped import robots, rollout, speed
-from mjxbiped.robots import model_axes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -226,13 +225,13 @@ def make(cfg: Config):
     f = jnp.float32
     return agent.Hyper(alpha=f(cfg.alpha), gamma=f(impl.gamma), epsilon=f(cfg.epsilon), r_fail=f(impl.r_fail))
 
-  def init(model, g, task, key) -> Learner:
+  def init(env: rollout.Env, key) -> Learner:
     k_agent, key = jax.random.split(key)
     command = None
     if impl.commanded:
       k_cmd, key = jax.random.split(key)
       command = speed.command(speed.drawn(cfg.command), k_cmd)
-    sim = rollout.init(model, g, task)
+    sim = rollout.init(env)
     nan = jnp.float32(jnp.nan)
     none = Pending(jnp.zeros(len(spec.low), jnp.float32), jnp.int32(0), jnp.bool_(False))
     return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.offsets), key=key,
@@ -242,18 +241,18 @@ def make(cfg: Config):
                    curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,
                    log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0), command=command)
 
-  def step(model, g, gains, task, bounds, ln: Learner) -> Learner:
+  def step(env: rollout.Env, ln: Learner) -> Learner:
     hp = hyper()
-    dt = model.opt.timestep
+    dt = env.model.opt.timestep
     # Q(x′, ·) once per physics step serves the policy and the TD target alike; reading the
     # weights once also lets XLA update them in place instead of copying the table.
     d = ln.sim.data
     with jax.named_scope("controller"):
-      ev_now = ctl.events(g, gains, task, ln.sim.gait, d.qpos, d.qvel)
+      ev_now = ctl.events(env.geom, env.gains, env.task, ln.sim.gait, d.qpos, d.qvel)
     command = ln.command
     if impl.commanded:  # a stride starting now takes its ẋ_d, for the policy and the controller
       command = speed.advance(command, ev_now.stride_start, d.time, ln.trial)
-      task = speed.task_at(task, command.speed, cfg.command.scale_step)
+      env = env._replace(task=speed.task_at(env.task, command.speed, cfg.command.scale_step))
     x_new = stride_state(ev_now.obs, None if command is None else command.speed)
     with jax.named_scope("learner"):
       q_new = agent.q(spec, ln.agent, x_new)
@@ -263,8 +262,8 @@ def make(cfg: Config):
         a_new = jnp.where(ln.evaluating, greedy, agent.act(q_new, hp.epsilon, k_act))
       else:
         key, a_new = ln.key, greedy
-    sim, ev, fell = rollout.sim_step(impl.action, lambda *_: actions[a_new], model, g, gains, task, bounds,
-                                     None, ln.sim, restart_diverged=False)  # failed trials restart below
+    sim, ev, fell = rollout.sim_step(impl.action, lambda *_: actions[a_new], env, None, ln.sim,
+                                     restart_diverged=False)  # failed trials restart below
     live = ~ln.done
     # An evaluation trial (target "frozen") walks the policy as it stands.
     learning = live if cfg.target == "paper" else live & ~ln.evaluating
@@ -272,7 +271,7 @@ def make(cfg: Config):
     # Failure is checked at every physics step; a stride start makes the new action pending.
     with jax.named_scope("learner"):
       updates, pending, waiting = credit(impl, hp, ev, fell, q_new, Pending(x_new, a_new, jnp.bool_(True)),
-                                         ln.pending, ln.waiting, task.desired_speed)
+                                         ln.pending, ln.waiting, env.task.desired_speed)
       ag = ln.agent
       for p, tgt, apply in updates:
         ag, _ = agent.learn(spec, ag, hp, p.x, p.a, tgt, learning & apply)
@@ -299,7 +298,7 @@ def make(cfg: Config):
     # an evaluation trial; a learner that is done walks on, frozen.
     with jax.named_scope("restart"):
       restarts = fell if cfg.target == "paper" else fell | evaluate_next
-      sim = rollout.restart(model, sim, restarts)
+      sim = rollout.restart(env.model, sim, restarts)
       if command is not None:
         command = speed.restart(command, restarts)
     return Learner(sim=sim, agent=ag, key=key, pending=pending, waiting=waiting,
@@ -314,19 +313,17 @@ def make(cfg: Config):
 
 @functools.lru_cache(maxsize=8)  # one compile per (config, chunk) in a process
 def batch_fns(cfg: Config, chunk_steps: int, donate: bool = True):
-  """Jitted (init, advance) over a batch: init(model, g, task, keys) → learners;
-  advance(model, g, gains, task, bounds, learners) runs `chunk_steps` physics steps
-  (donating the learners' buffers unless `donate` is False)."""
+  """Jitted (init, advance) over a batch: init(env, keys) → learners; advance(env, learners)
+  runs `chunk_steps` physics steps (donating the learners' buffers unless `donate` is False)."""
   init, step = make(cfg)
 
-  def run_chunk(model, g, gains, task, bounds, ln):
-    return jax.lax.scan(lambda l, _: (step(model, g, gains, task, bounds, l), None), ln, None,
-                        length=chunk_steps)[0]
+  def run_chunk(env, ln):
+    return jax.lax.scan(lambda l, _: (step(env, l), None), ln, None, length=chunk_steps)[0]
 
-  def v_init(model, g, task, keys):
-    return jax.vmap(init, in_axes=(model_axes(model), 0, 0, 0))(model, g, task, keys)
+  def v_init(env, keys):
+    return jax.vmap(init, in_axes=(rollout.env_axes(env), 0))(env, keys)
 
-  def v_advance(model, g, gains, task, bounds, ln):
-    return jax.vmap(run_chunk, in_axes=(model_axes(model), 0, 0, 0, 0, 0))(model, g, gains, task, bounds, ln)
+  def v_advance(env, ln):
+    return jax.vmap(run_chunk, in_axes=(rollout.env_axes(env), 0))(env, ln)
 
-  return jax.jit(v_init), jax.jit(v_advance, donate_argnums=5 if donate else ())
+  return jax.jit(v_init), jax.jit(v_advance, donate_argnums=1 if donate else ())

@@ -130,17 +130,20 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
   # float64 on the host's CPU (on a GPU machine too): one small call per physics step.
   with jax.enable_x64(True), jax.default_device(jax.local_devices(backend="cpu")[0]):
     task = ctl.Task(*(np.asarray([float(getattr(i, f)) for i in insts]) for f in ctl.Task._fields))
-    fixed = _wide((stack([robots.geometry(p, xp=np) for p in ps]), stack([i.gains() for i in insts]), task,
-                   rollout.Bounds(*(np.full(n, v) for v in bounds)), pparams))
+    # No MJX model: C MuJoCo steps the instances' own MjModels.
+    env = rollout.Env(model=None, geom=stack([robots.geometry(p, xp=np) for p in ps]),
+                      gains=stack([i.gains() for i in insts]), task=task,
+                      bounds=rollout.Bounds(*(np.full(n, v) for v in bounds)))
+    env, pparams = _wide((env, pparams))
 
     @jax.jit
-    def control(fixed, gs, qpos, qvel):
-      def one(g, gains, task, b, pp, gs, q, v):
-        gs, tau, ev = ctl.step(action, g, gains, task, gs, q, v, lambda o: policy(pp, o), dt)
-        return gs, tau, ev.touchdown, ev.step_length, rollout.failed(b, q, v)
-      return jax.vmap(one)(*fixed, gs, qpos, qvel)
+    def control(env, pparams, gs, qpos, qvel):
+      def one(env, pp, gs, q, v):
+        gs, tau, ev = ctl.step(action, env.geom, env.gains, env.task, gs, q, v, lambda o: policy(pp, o), dt)
+        return gs, tau, ev.touchdown, ev.step_length, rollout.failed(env.bounds, q, v)
+      return jax.vmap(one)(env, pparams, gs, qpos, qvel)
 
-    qpos0, qvel0 = jax.vmap(ctl.standing_start)(fixed[0], fixed[2])
+    qpos0, qvel0 = jax.vmap(ctl.standing_start)(env.geom, env.task)
     for d, q, v in zip(datas, np.asarray(qpos0, np.float64), np.asarray(qvel0, np.float64)):
       d.qpos[:], d.qvel[:] = q, v
     gs = _wide(jax.vmap(lambda _: ctl.init_gait())(jnp.arange(n)))
@@ -151,7 +154,7 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
     samples = []
     for k in range(n_steps + 1):
       qpos, qvel = np.stack([d.qpos for d in datas]), np.stack([d.qvel for d in datas])
-      gs_next, tau, touchdown, step_length, fell = control(fixed, gs, qpos, qvel)
+      gs_next, tau, touchdown, step_length, fell = control(env, pparams, gs, qpos, qvel)
       if k:  # the state after step k - 1: as rollout.sim_step's failure check and metrics
         alive &= ~(np.asarray(fell) | diverged)
         walked += alive

@@ -40,7 +40,7 @@ def load(directory, step: int | None = None) -> Saved:
     cfg.validate()
   except (KeyError, TypeError, ValueError) as e:
     raise checkpoint.CheckpointError(f"{ckpt.directory}: its run description is unreadable ({e})") from None
-  like = experiment.setup(cfg, who.padded(batch), base_seed)[5].agent
+  like = experiment.setup(cfg, who.padded(batch), base_seed)[1].agent
   agents, meta = ckpt.restore_part(".agent", like, step=meta["step"])
   agents = jax.tree.map(lambda x: np.asarray(x)[:len(who)], jax.device_get(agents))
   return Saved(cfg, who, agents, meta["step"], meta)
@@ -103,9 +103,9 @@ def walk_mjx(cfg: learn.Config, agents: agent.AgentState, insts: Sequence[walk.I
   """Instance i walks from its standing start under agent i's greedy policy on MJX, learning
   off, at `timestep` (default the run's), split over `mesh` (default one device). Returns
   (metrics as rollout.summarize's, Record series or None, seconds simulated)."""
-  model, g, gains, task, dt = walk.build_batch(insts, cfg.timestep if timestep is None else timestep)
+  env, dt = walk.build_batch(insts, cfg.timestep if timestep is None else timestep, cfg.impl.bounds)
   n_steps = int(round(duration / dt))
-  args = (model, g, gains, task, walk.bounds(len(insts), cfg.impl.bounds), jax.tree.map(jnp.asarray, agents))
+  args = (env, jax.tree.map(jnp.asarray, agents))
   if mesh is not None:
     args = sharding.put(args, mesh)
   every = min(record_every, n_steps)

@@ -1,7 +1,7 @@
 """Physics steps → a walk: controller + MJX step + failure checks + metrics, as `lax.scan`.
 
-Written for one instance; `simulate` vmaps it over a batch of (model, geometry, gains, task,
-policy parameters) and jits the whole horizon.
+Written for one instance (its `Env`); `simulate` vmaps it over a batch of environments and
+policy parameters and jits the whole horizon.
 """
 
 from __future__ import annotations
@@ -26,6 +26,23 @@ class Bounds(NamedTuple):
 
 
 S1_BOUNDS = (-0.1, 1.3, 0.5)
+
+
+class Env(NamedTuple):
+  """What one walking instance is: its compiled model, the controller's geometry, gains and
+  task, and its failure bounds. Batched (`walk.build_batch`), every leaf carries a leading
+  instance axis, except the model's static (numpy) fields."""
+
+  model: mjx.Model
+  geom: Geometry
+  gains: ctl.Gains
+  task: ctl.Task
+  bounds: Bounds
+
+
+def env_axes(env: Env) -> Env:
+  """`in_axes` for a batched `Env`."""
+  return Env(model_axes(env.model), 0, 0, 0, 0)
 
 
 class Metrics(NamedTuple):
@@ -65,8 +82,8 @@ def failed(bounds: Bounds, qpos, qvel):
   return out | ~finite
 
 
-def init(model: mjx.Model, g: Geometry, task: ctl.Task) -> Sim:
-  return start(model, *ctl.standing_start(g, task))
+def init(env: Env) -> Sim:
+  return start(env.model, *ctl.standing_start(env.geom, env.task))
 
 
 def start(model: mjx.Model, qpos, qvel) -> Sim:
@@ -96,21 +113,20 @@ def restart(model: mjx.Model, sim: Sim, where) -> Sim:
                       metrics=pick(sim.metrics, fresh.metrics))
 
 
-def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, pparams, sim: Sim,
-             restart_diverged: bool = True):
+def sim_step(action: str, policy: Callable, env: Env, pparams, sim: Sim, restart_diverged: bool = True):
   """Controller → mjx.step → failure check. Returns (sim, controller events, failed this step).
 
   `restart_diverged` (static): put a non-finite instance back at its start here; a caller that
   restarts every failed instance itself passes False (non-finite counts as failed).
   """
-  d = sim.data
+  d, model = sim.data, env.model
   dt = model.opt.timestep
   with jax.named_scope("controller"):  # named scopes label the compiled kernels (bench/step_profile.py)
-    gait, tau, events = ctl.step(action, g, gains, task, sim.gait, d.qpos, d.qvel,
+    gait, tau, events = ctl.step(action, env.geom, env.gains, env.task, sim.gait, d.qpos, d.qvel,
                                  lambda obs: policy(pparams, obs), dt)
   d = mjx.step(model, d.replace(ctrl=tau))
   with jax.named_scope("failure"):
-    fell = failed(bounds, d.qpos, d.qvel)
+    fell = failed(env.bounds, d.qpos, d.qvel)
   m = sim.metrics
   alive = m.alive & ~fell
   counted = m.alive & events.touchdown
@@ -129,15 +145,15 @@ def sim_step(action: str, policy: Callable, model, g, gains, task, bounds, ppara
 
 
 def simulate(action: str, policy: Callable, n_steps: int, record_every: int = 0):
-  """A jitted batch walk: (model, geometry, gains, task, bounds, policy params) → results.
+  """A jitted batch walk: (env, policy params) → results.
 
-  Every argument of the returned function carries a leading batch axis (the model as built
-  by `robots.stack_models`). Returns (final Sim, Record series or None); the series holds
+  Every argument of the returned function carries a leading batch axis (the env as built by
+  `walk.build_batch`). Returns (final Sim, Record series or None); the series holds
   every `record_every`-th step when `record_every` > 0.
   """
-  def one(model, g, gains, task, bounds, pparams):
-    step = lambda sim: sim_step(action, policy, model, g, gains, task, bounds, pparams, sim)[0]
-    sim = init(model, g, task)
+  def one(env, pparams):
+    step = lambda sim: sim_step(action, policy, env, pparams, sim)[0]
+    sim = init(env)
     if not record_every:
       sim, _ = jax.lax.scan(lambda s, _: (step(s), None), sim, None, length=n_steps)
       return sim, None
@@ -151,9 +167,8 @@ def simulate(action: str, policy: Callable, n_steps: int, record_every: int = 0)
       return s, rec
     return jax.lax.scan(sample, sim, None, length=n_steps // record_every)
 
-  def run(model, g, gains, task, bounds, pparams):
-    axes = (model_axes(model), 0, 0, 0, 0, 0)
-    return jax.vmap(one, in_axes=axes)(model, g, gains, task, bounds, pparams)
+  def run(env, pparams):
+    return jax.vmap(one, in_axes=(env_axes(env), 0))(env, pparams)
   return jax.jit(run)
 
 

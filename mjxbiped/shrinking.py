@@ -104,9 +104,9 @@ class Shrinker:
     self.real, self.where = len(live), where
     self.history.append([chunk, size, len(live), where])
 
-  def inputs(self, full_inputs):
-    """The held rows of the whole batch's inputs (model, geometry, ...), on the current mesh."""
-    return sharding.put(full_inputs if self.rows is None else rows_of(full_inputs, self.rows), self.current_mesh)
+  def inputs(self, full_env):
+    """The held rows of the whole batch's env (`rollout.Env`), on the current mesh."""
+    return sharding.put(full_env if self.rows is None else rows_of(full_env, self.rows), self.current_mesh)
 
   def learners(self, full_host):
     """The held rows of the whole batch of learners (numpy, on the host), on the current mesh."""
@@ -144,7 +144,7 @@ class Shrinker:
 
 
 class Compiler:
-  """Calls the chunk program `fn(*inputs, learners) -> learners`, compiled once per shape and
+  """Calls the chunk program `fn(env, learners) -> learners`, compiled once per shape and
   placement, and compiles the batches a run will reach ahead, in a background thread, so
   that a move costs no compile on the critical path."""
 

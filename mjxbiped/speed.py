@@ -25,7 +25,6 @@ import numpy as np
 
 from mjxbiped import controller as ctl
 from mjxbiped import rollout
-from mjxbiped.robots import model_axes
 
 MAX_PAIRS = 64  # listed pairs per schedule (padded), so schedules of one batch share a shape
 
@@ -177,32 +176,32 @@ class StrideLog(NamedTuple):
 
 
 def simulate(action: str, policy: Callable, n_steps: int, max_strides: int, scale_step: bool = False):
-  """A jitted batch walk under schedules: (model, geometry, gains, task, bounds, policy params,
-  commands) → (final Sim, StrideLog); `policy(params, obs, ẋ_d)` → swing parameter. Each stride
-  walks `task_at` its ẋ_d. No restart: a walker that fails stays failed."""
-  def one(model, g, gains, task, bounds, pparams, cmd):
+  """A jitted batch walk under schedules: (env, policy params, commands) → (final Sim,
+  StrideLog); `policy(params, obs, ẋ_d)` → swing parameter. Each stride walks `task_at` its
+  ẋ_d. No restart: a walker that fails stays failed."""
+  def one(env, pparams, cmd):
     nan = jnp.full(max_strides, jnp.nan, jnp.float32)
     log0 = StrideLog(nan, nan, nan, nan, jnp.zeros(max_strides, bool))
 
     def step(carry, _):
       sim, cmd, log, n = carry
       d = sim.data
-      ev = ctl.events(g, gains, task, sim.gait, d.qpos, d.qvel)
+      ev = ctl.events(env.geom, env.gains, env.task, sim.gait, d.qpos, d.qvel)
       cmd = advance(cmd, ev.stride_start, d.time, 1)
       row = (d.time, d.qpos[0], cmd.speed, ev.vpcom_speed, sim.metrics.alive)
       j = jnp.minimum(n, max_strides - 1)
       put = ev.stride_start & (n < max_strides)
       log = StrideLog(*(c.at[j].set(jnp.where(put, v, c[j])) for c, v in zip(log, row)))
-      sim = rollout.sim_step(action, lambda p, obs: policy(p, obs, cmd.speed), model, g, gains,
-                             task_at(task, cmd.speed, scale_step), bounds, pparams, sim)[0]
+      sim = rollout.sim_step(action, lambda p, obs: policy(p, obs, cmd.speed),
+                             env._replace(task=task_at(env.task, cmd.speed, scale_step)), pparams, sim)[0]
       return (sim, cmd, log, n + ev.stride_start), None
 
-    sim = rollout.init(model, g, task)
+    sim = rollout.init(env)
     (sim, _, log, _), _ = jax.lax.scan(step, (sim, cmd, log0, jnp.int32(0)), None, length=n_steps)
     return sim, log
 
-  def run(model, g, gains, task, bounds, pparams, cmds):
-    return jax.vmap(one, in_axes=(model_axes(model), 0, 0, 0, 0, 0, 0))(model, g, gains, task, bounds, pparams, cmds)
+  def run(env, pparams, cmds):
+    return jax.vmap(one, in_axes=(rollout.env_axes(env), 0, 0))(env, pparams, cmds)
   return jax.jit(run)
 
 

@@ -47,23 +47,23 @@ def run_learners(saved: replay.Saved, learners: Sequence[int], schedules: Sequen
   cfg = saved.cfg
   insts = replay.instances(saved, learners, [{}] * len(schedules))
   rows = np.repeat(np.asarray(learners), len(schedules))
-  model, g, gains, task, dt = walk.build_batch(insts, cfg.timestep)
+  env, dt = walk.build_batch(insts, cfg.timestep, cfg.impl.bounds)
   states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
   cmds = _commands(schedules, np.tile(np.arange(len(schedules)), len(learners)))
   n_steps = int(round(duration / dt))
   fn = speed.simulate(cfg.impl.action, greedy(cfg), n_steps, int(duration / MIN_STRIDE_S) + 2,
                       cfg.impl.commanded and cfg.command.scale_step)
-  sim, log = fn(model, g, gains, task, walk.bounds(len(insts), cfg.impl.bounds), states, cmds)
+  sim, log = fn(env, states, cmds)
   return _metrics(sim, dt), jax.device_get(log)
 
 
 def run_heuristic(inst: walk.Instance, schedules: Sequence[speed.Schedule], duration: float, timestep=None):
   """The LIP foot placement (S1 action), given the commanded ẋ_d, walks every schedule."""
-  (model, g, gains, task, bounds, pp), dt = walk.heuristic_inputs([inst] * len(schedules), timestep)
+  (env, pp), dt = walk.heuristic_inputs([inst] * len(schedules), timestep)
   policy = lambda p, obs, v: policies.lip_foot_placement(p._replace(desired_speed=v), obs)
   n_steps = int(round(duration / dt))
   fn = speed.simulate(ctl.FOOT_X, policy, n_steps, int(duration / MIN_STRIDE_S) + 2)
-  sim, log = fn(model, g, gains, task, bounds, pp, _commands(schedules, range(len(schedules))))
+  sim, log = fn(env, pp, _commands(schedules, range(len(schedules))))
   return _metrics(sim, dt), jax.device_get(log)
 
 

@@ -1,7 +1,8 @@
 """Batches of walking instances: validate on the host, compile variants, run one jitted call.
 
 An `Instance` is one robot variant with one task. `build_batch` compiles each distinct
-variant once with the MuJoCo compiler and stacks everything along a leading batch axis.
+variant once with the MuJoCo compiler and stacks everything into one `rollout.Env` with a
+leading batch axis.
 """
 
 from __future__ import annotations
@@ -62,12 +63,14 @@ def _stack(trees):
   return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x, np.float32) for x in xs])), *trees)
 
 
-def build_batch(instances: Sequence[Instance], timestep: float | None = None):
-  """(model, geometry, gains, task, dt) with a leading batch axis, one entry per instance.
+def build_batch(instances: Sequence[Instance], timestep: float | None = None,
+                bounds=rollout.S1_BOUNDS) -> tuple[rollout.Env, float]:
+  """(env with a leading batch axis, one entry per instance; the physics time step dt).
 
   Each distinct (robot, mass scale, length scale) is compiled once; instances gather from them.
   Gains are per instance (`Instance.gains`: the robot's, with the instance's ankle gain).
-  `timestep`: the physics time step (s) of the whole batch; None: the scene's.
+  `timestep`: the physics time step (s) of the whole batch; None: the scene's. `bounds`:
+  (V_l, V_u, Z_l) of the failure region (eq. 3), the same for every instance.
   """
   if not instances:
     raise ValueError("no instances to run")
@@ -90,21 +93,19 @@ def build_batch(instances: Sequence[Instance], timestep: float | None = None):
                   ankle_control=field("ankle_control"))
   geom = jax.tree.map(lambda x: x[index], _stack(geoms))
   gains = _stack([inst.gains() for inst in instances])
-  return model, geom, gains, jax.tree.map(jnp.asarray, task), float(models[0].opt.timestep)
-
-
-def bounds(n: int, values=rollout.S1_BOUNDS) -> rollout.Bounds:
-  """Failure bounds (V_l, V_u, Z_l) for a batch of n."""
-  return rollout.Bounds(*(jnp.full((n,), v, jnp.float32) for v in values))
+  n = len(instances)
+  env = rollout.Env(model=model, geom=geom, gains=gains, task=jax.tree.map(jnp.asarray, task),
+                    bounds=rollout.Bounds(*(jnp.full((n,), v, jnp.float32) for v in bounds)))
+  return env, float(models[0].opt.timestep)
 
 
 def heuristic_inputs(instances: Sequence[Instance], timestep: float | None = None):
-  """Arguments of `rollout.simulate`'s function for the LIP heuristic, and the time step
-  (`timestep` as in `build_batch`)."""
-  model, g, gains, task, dt = build_batch(instances, timestep)
+  """(env, LIP parameters): the arguments of `rollout.simulate`'s function for the LIP
+  heuristic, and the time step (`timestep` as in `build_batch`)."""
+  env, dt = build_batch(instances, timestep)
   coeffs = jnp.asarray([policies.LIP_COEFFS[i.robot] for i in instances], jnp.float32)
-  pp = jax.vmap(policies.lip_params)(g, gains, task, coeffs)
-  return (model, g, gains, task, bounds(len(instances)), pp), dt
+  pp = jax.vmap(policies.lip_params)(env.geom, env.gains, env.task, coeffs)
+  return (env, pp), dt
 
 
 def run_heuristic(instances: Sequence[Instance], duration: float, record_every: int = 10,

@@ -40,12 +40,12 @@ def policy(p, obs):
 def run(swing_time: float, initial_speed: float, duration: float):
   grid = list(itertools.product(FIRST_XF, A, B, TARGET))
   inst = [walk.Instance(swing_time=swing_time, initial_speed=initial_speed) for _ in grid]
-  model, g, gains, task, dt = walk.build_batch(inst)
-  lip = jax.vmap(policies.lip_params)(g, gains, task, jnp.asarray([(a, b) for _, a, b, _ in grid], jnp.float32))
+  env, dt = walk.build_batch(inst)
+  lip = jax.vmap(policies.lip_params)(env.geom, env.gains, env.task, jnp.asarray([(a, b) for _, a, b, _ in grid], jnp.float32))
   lip = lip._replace(desired_speed=jnp.asarray([t for *_, t in grid], jnp.float32))
   params = (lip, jnp.asarray([f for f, *_ in grid], jnp.float32))
   fn = rollout.simulate(ctl.FOOT_X, policy, int(round(duration / dt)), 0)
-  sim, _ = fn(model, g, gains, task, walk.bounds(len(inst)), params)
+  sim, _ = fn(env, params)
   m = rollout.summarize(jax.device_get(sim.metrics), dt)
   best = np.argsort(-m["walked_s"], kind="stable")[:10]
   return dict(swing_time=swing_time, policies=len(grid),

@@ -24,7 +24,6 @@ import numpy as np
 
 from mjxbiped import controller as ctl
 from mjxbiped import learn, rollout, walk
-from mjxbiped.robots import model_axes
 
 HORIZON_S = 1.6  # long enough for two strides at the longest swing that does not fall first
 
@@ -34,28 +33,27 @@ def run(timing: str, duration: float, ankle_gain: float):
   ts = np.asarray(impl.actions, np.float32)
   n = len(ts)
   inst = walk.Instance(robot="m2", step_length=0.25, ankle_gain=ankle_gain)
-  model, g, gains, task, dt = walk.build_batch([inst] * n)  # n identical copies: one per branch
-  bounds = walk.bounds(n, impl.bounds)
+  env, dt = walk.build_batch([inst] * n, bounds=impl.bounds)  # n identical copies: one per branch
   horizon = int(round(HORIZON_S / dt))
 
-  def one(model, g, gains, task, bounds, p, sim):
-    sim, ev, fell = rollout.sim_step(ctl.SWING_TIME, lambda p, obs: p, model, g, gains, task, bounds, p, sim)
+  def one(env, p, sim):
+    sim, ev, fell = rollout.sim_step(ctl.SWING_TIME, lambda p, obs: p, env, p, sim)
     return sim, (ev.stride_start, ev.vpcom_speed, fell)
 
-  def branch(model, g, gains, task, bounds, p, sim):
-    return jax.lax.scan(lambda s, _: one(model, g, gains, task, bounds, p, s), sim, None, length=horizon)[1]
+  def branch(env, p, sim):
+    return jax.lax.scan(lambda s, _: one(env, p, s), sim, None, length=horizon)[1]
 
-  def advance(model, g, gains, task, bounds, p, sim, steps):
-    return jax.lax.fori_loop(0, steps, lambda _, s: one(model, g, gains, task, bounds, p, s)[0], sim)
+  def advance(env, p, sim, steps):
+    return jax.lax.fori_loop(0, steps, lambda _, s: one(env, p, s)[0], sim)
 
-  axes = (model_axes(model), 0, 0, 0, 0, 0, 0)
+  axes = (rollout.env_axes(env), 0, 0)
   branch = jax.jit(jax.vmap(branch, in_axes=axes))
   advance = jax.jit(jax.vmap(advance, in_axes=axes + (None,)))
-  sim = jax.jit(jax.vmap(rollout.init, in_axes=(model_axes(model), 0, 0)))(model, g, task)
+  sim = jax.jit(jax.vmap(rollout.init, in_axes=(rollout.env_axes(env),)))(env)
   later = 2 if timing == "next" else 1  # which later stride start reports the rewarded ẋ′
   chosen, t, alive = [], 0.0, True
   while alive and t < duration:
-    starts, vpcom, fell = jax.device_get(branch(model, g, gains, task, bounds, jnp.asarray(ts), sim))
+    starts, vpcom, fell = jax.device_get(branch(env, jnp.asarray(ts), sim))
     score, next_start = np.empty(n), np.empty(n, int)
     for a in range(n):
       s = np.flatnonzero(starts[a, 1:]) + 1
@@ -67,7 +65,7 @@ def run(timing: str, duration: float, ankle_gain: float):
       score[a] = -impl.k_r * abs(vpcom[a, s[later - 1]] - inst.desired_speed) if measured else -10 + first_fall / horizon
     a = int(np.argmax(score))
     chosen.append(dict(t=round(t, 3), swing_time=round(float(ts[a]), 3), reward=round(float(score[a]), 4)))
-    sim = advance(model, g, gains, task, bounds, jnp.full(n, ts[a]), sim, int(next_start[a]))
+    sim = advance(env, jnp.full(n, ts[a]), sim, int(next_start[a]))
     alive, t = bool(jax.device_get(sim.metrics.alive)[0]), float(jax.device_get(sim.data.time)[0])
   walked = float(jax.device_get(sim.metrics.walked)[0]) * dt
   return dict(timing=timing, ankle_gain=ankle_gain, walked_s=round(walked, 3), fell=not alive,

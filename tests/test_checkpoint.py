@@ -49,11 +49,11 @@ def uninterrupted(tmp_path_factory):
 
 
 def test_round_trip(tmp_path):
-  *_, ln, _ = experiment.setup(CFG, WHO)
+  _, ln, _ = experiment.setup(CFG, WHO)
   ln = ln._replace(trial=ln.trial + 3, key=jax.vmap(lambda k: jax.random.split(k)[0])(ln.key))
   ckpt = checkpoint.Checkpoints(tmp_path / "c")
   ckpt.save(7, ln, dict(a=1))
-  fresh = experiment.setup(CFG, WHO)[5]
+  fresh = experiment.setup(CFG, WHO)[1]
   got, meta = ckpt.restore(fresh, dict(a=1))
   assert meta["step"] == 7 and ckpt.steps() == [7]
   assert leaves_equal(got, ln) and not leaves_equal(fresh, ln)
@@ -69,11 +69,11 @@ def test_agents_read_from_a_state_of_another_structure(tmp_path):
     agent: Any
     prev_x: Any
 
-  *_, ln, _ = experiment.setup(CFG, WHO)
+  _, ln, _ = experiment.setup(CFG, WHO)
   trained = ln.agent._replace(weights=ln.agent.weights + 1.5)
   ckpt = checkpoint.Checkpoints(tmp_path / "c")
   ckpt.save(3, Older(ln.sim, trained, ln.trial), dict(a=1))
-  fresh = experiment.setup(CFG, WHO)[5]
+  fresh = experiment.setup(CFG, WHO)[1]
   got, meta = ckpt.restore_part(".agent", fresh.agent)
   assert meta["step"] == 3 and leaves_equal(got, trained) and not leaves_equal(fresh.agent, trained)
   with pytest.raises(checkpoint.CheckpointError, match="another structure"):
@@ -121,7 +121,7 @@ def test_another_run_refused(uninterrupted):
   _, _, ckpt = uninterrupted
   other = experiment.Learners.grid([walk.Instance(), walk.Instance(mass_scale=1.1)], num_seeds=2, first_seed=5)
   chunk = int(round(CHUNK_S / 0.002))
-  like = experiment.setup(CFG, other)[5]
+  like = experiment.setup(CFG, other)[1]
   with pytest.raises(checkpoint.CheckpointError, match="'seeds' differs"):
     ckpt.restore(like, experiment.fingerprint(CFG, other, 0, chunk, len(other)))
 
@@ -139,7 +139,7 @@ def test_torn_save_leaves_the_previous_usable(uninterrupted, tmp_path):
       f.write_bytes(f.read_bytes()[: len(f.read_bytes()) // 2])
   c = checkpoint.Checkpoints(d)
   assert c.latest() == last
-  got, _ = c.restore(experiment.setup(CFG, WHO)[5])
+  got, _ = c.restore(experiment.setup(CFG, WHO)[1])
   assert int(np.asarray(got.trial).sum()) > 0
 
 
@@ -168,7 +168,7 @@ def test_damaged_checkpoint_refused(uninterrupted, tmp_path, how, needle):
   shutil.copytree(uninterrupted[2].directory, d)
   corrupt(d, how)
   with pytest.raises(checkpoint.CheckpointError, match=needle):
-    checkpoint.Checkpoints(d).restore(experiment.setup(CFG, WHO)[5])
+    checkpoint.Checkpoints(d).restore(experiment.setup(CFG, WHO)[1])
 
 
 def test_missing_folder_refused(tmp_path):
@@ -192,14 +192,14 @@ def test_replay_is_the_training_loops_greedy_walk(uninterrupted):
   everyone = list(range(len(WHO)))
   recs, _ = replay.evaluate(saved, everyone, replay.instances(saved, everyone, [{}]), CFG.target_s)
   # One trial of the training loop from the standing start with the saved agents, no updates.
-  model, g, gains, task, bounds, fresh, dt = experiment.setup(CFG, WHO)
+  env, fresh, dt = experiment.setup(CFG, WHO)
   frozen = fresh._replace(agent=jax.tree.map(jnp.asarray, saved.agents))
   with pytest.MonkeyPatch.context() as mp:
     mp.setattr(agent, "learn", lambda spec, state, *_: (state, jnp.float32(0.0)))
     # batch_fns' cache bypassed: the patched program must not serve other tests.
     _, advance = learn.batch_fns.__wrapped__(dataclasses.replace(CFG, max_trials=1),
                                              int(round(CFG.target_s / dt)), donate=False)
-    walked = np.asarray(advance(model, g, gains, task, bounds, frozen).curve[:, 0])
+    walked = np.asarray(advance(env, frozen).curve[:, 0])
   np.testing.assert_allclose([r["walked_s"] for r in recs], walked, rtol=0, atol=1e-6)
   assert any(not r["fell"] for r in recs), "no saved policy walks: the comparison says little"
 

@@ -45,7 +45,7 @@ def run_recorded(cfg, who):
     def recorded(*args):
       out = advance(*args)
       rec["snapshots"].append(frozen_view(out))
-      rec["args"] = args[:5]
+      rec["args"] = args[:1]  # the env
       rec["advance"] = advance
       return out
     return init, recorded

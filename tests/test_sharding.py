@@ -27,12 +27,12 @@ for n in (1, 4):
   out[n] = dict(summary=experiment.summary(cfg, who, ln, info["dt"]), batch=info["batch"],
                 curves=np.nan_to_num(ln.curve, nan=-1).tolist(), weights=float(np.abs(ln.agent.weights).sum()))
 m = sharding.mesh(4)
-*inputs, dt = experiment.setup(cfg, who.padded(8))
-args = sharding.put(tuple(inputs), m)
+env, ln, dt = experiment.setup(cfg, who.padded(8))
+args = sharding.put((env, ln), m)
 _, advance = learn.batch_fns(cfg, 10)
 hlo = advance.lower(*args).compile().as_text()
 out["collectives"] = sum(len(re.findall(k, hlo)) for k in ("all-gather", "all-reduce", "collective-permute", "all-to-all"))
-out["shards"] = len(args[5].trial.addressable_shards)
+out["shards"] = len(args[1].trial.addressable_shards)
 json.dump(out, sys.stdout)
 """
 

@@ -129,7 +129,7 @@ def saved_run(tmp_path_factory):
   or the first action (learner 1); learner 0 walks 1.75 s, long enough for three commands."""
   cfg = train.resolve(train.parse_args(["--preset", "s3_speed", "--num-seeds", "2", "--max-trials", "1"]))[0]
   who = experiment.Learners.grid([walk.Instance(robot="m2", step_length=0.25)], 2)
-  *_, ln, _ = experiment.setup(cfg, who)
+  _, ln, _ = experiment.setup(cfg, who)
   spec = cfg.spec()
   w = np.stack([_constant_action_weights(spec, ln.agent.offsets[0], 3), np.zeros(spec.size, np.float32)])
   ln = ln._replace(agent=ln.agent._replace(weights=jnp.asarray(w)))
@@ -147,14 +147,14 @@ def test_replay_under_a_schedule_is_the_training_loops_greedy_walk(saved_run):
   pairs = speed.parse("0:0.6,0.3:0.9,0.6:0.5", BOUNDS)
   seconds = 2.0
   metrics, log = tracking.run_learners(saved, [0, 1], [speed.listed(pairs)], seconds)
-  model, g, gains, task, bounds, ln, dt = experiment.setup(cfg, who)
+  env, ln, dt = experiment.setup(cfg, who)
   cmds = jax.tree.map(lambda c: jnp.broadcast_to(c, (2,) + c.shape), speed.listed(pairs))
   ln = ln._replace(agent=jax.tree.map(jnp.asarray, saved.agents), command=ln.command._replace(schedule=cmds))
   with pytest.MonkeyPatch.context() as mp:
     mp.setattr(agent, "learn", lambda spec, state, *_: (state, jnp.float32(0.0)))
     # batch_fns' cache bypassed: the patched program must not serve other tests.
     _, advance = learn.batch_fns.__wrapped__(cfg, int(round(seconds / dt)), donate=False)
-    ln = jax.device_get(advance(model, g, gains, task, bounds, ln))
+    ln = jax.device_get(advance(env, ln))
   assert all(m["fell"] for m in metrics) and np.all(ln.done)  # one trial each, to its fall
   np.testing.assert_allclose([m["walked_s"] for m in metrics], ln.curve[:, 0], rtol=0, atol=1e-6)
   for k in range(2):

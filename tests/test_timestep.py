@@ -61,16 +61,16 @@ def test_default_unchanged():
     default = robots.build_model(p)
     assert default.opt.timestep == SCENE_DT == 0.002
     assert _saved(robots.build_model(p, timestep=None)) == _saved(default)
-  assert walk.build_batch([walk.Instance()])[4] == SCENE_DT
+  assert walk.build_batch([walk.Instance()])[1] == SCENE_DT
 
 
 def test_batch_and_walks_use_the_timestep():
   """A batch built at 0.004 s steps at 0.004 s: its model, its dt, and the step count of a walk
   (MJX and C) follow it."""
   insts = [walk.Instance(), walk.Instance(robot="m2")]
-  model, _, _, _, dt = walk.build_batch(insts, timestep=0.004)
+  env, dt = walk.build_batch(insts, timestep=0.004)
   assert dt == 0.004
-  np.testing.assert_allclose(np.asarray(model.opt.timestep), 0.004, rtol=1e-7)
+  np.testing.assert_allclose(np.asarray(env.model.opt.timestep), 0.004, rtol=1e-7)
   records, series = walk.run_heuristic(insts[1:], 0.2, record_every=10, timestep=0.004)
   assert records[0]["duration_s"] == pytest.approx(0.2)
   assert series.time.shape == (1, 5)  # 50 steps of 4 ms, sampled every 10th

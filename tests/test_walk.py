@@ -53,7 +53,7 @@ def test_limp_ankle_is_a_different_controller():
 def test_ankle_gain_reaches_the_physics():
   """--ankle-gain sets B_a per instance; its default is the robot's configured gain."""
   insts = [walk.Instance(), walk.Instance(ankle_gain=160.0), walk.Instance(robot="m2")]
-  _, _, gains, _, _ = walk.build_batch(insts)
+  gains = walk.build_batch(insts)[0].gains
   np.testing.assert_array_equal(gains.b_ankle, [ctl.GAINS["spring_flamingo"].b_ankle, 160.0, ctl.GAINS["m2"].b_ankle])
   for inst, k in zip(insts, range(3)):
     assert inst.gains().b_ankle == gains.b_ankle[k]
@@ -106,12 +106,12 @@ def test_divergence_fails_only_its_instance():
   import jax.numpy as jnp
   from mjxbiped import controller as ctl
   from mjxbiped import policies, rollout
-  args, dt = walk.heuristic_inputs([walk.Instance()] * 2)
-  model, g, gains, task, bounds, pp = args
-  poisoned = gains._replace(k_z=gains.k_z.at[1].set(jnp.inf))  # NaN torques on the first step
+  (env, pp), dt = walk.heuristic_inputs([walk.Instance()] * 2)
+  gains = env.gains
+  poisoned = env._replace(gains=gains._replace(k_z=gains.k_z.at[1].set(jnp.inf)))  # NaN torques on the first step
   fn = rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, 200)
-  sim, _ = fn(model, g, poisoned, task, bounds, pp)
-  clean, _ = fn(model, g, gains, task, bounds, pp)
+  sim, _ = fn(poisoned, pp)
+  clean, _ = fn(env, pp)
   m, c = jax.device_get(sim.metrics), jax.device_get(clean.metrics)
   assert not m.alive[1] and m.walked[1] == 0
   assert m.alive[0] and m.walked[0] == c.walked[0] == 200
