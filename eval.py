@@ -25,15 +25,13 @@ tracking.json and tracking.png (mjxbiped/tracking.py).
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import pathlib
 import sys
 import time
 
 import numpy as np
 
-from mjxbiped import checkpoint, cli, plots, reference, replay, robots, speed, tracking, walk
+from mjxbiped import checkpoint, cli, plots, reference, replay, results, robots, speed, tracking, walk
 from mjxbiped import controller as ctl
 
 STICK_WINDOW = 2.0  # s: the stick diagram shows the last seconds of the walk (the steady gait)
@@ -73,7 +71,8 @@ def parse_args(argv=None):
   return ap.parse_args(argv)
 
 
-EVAL_SWEPT = ("robot", "mass_scale", "length_scale", "swing_time", "initial_speed", "ankle_control", "ankle_gain")
+# train.py's swept options but the step length and the desired speed.
+EVAL_SWEPT = tuple(n for n in cli.SWEPT if n not in ("step_length", "desired_speed"))
 VARIANT = ("robot", "mass_scale", "length_scale")  # what --checkpoint may vary; the task is the run's
 
 
@@ -122,18 +121,10 @@ def write_video(one, inst, path, seconds):
     print(f"eval.py: no video: {e}")
 
 
-def write_csv(path, records):
-  keys = list(records[0])
-  with open(path, "w", newline="") as f:
-    w = csv.DictWriter(f, keys)
-    w.writeheader()
-    w.writerows(records)
-
-
 def write_records(out, records, duration, wall, line):
   """metrics.json and metrics.csv, and the first records printed (`line(record)` each)."""
-  (out / "metrics.json").write_text(json.dumps(records, indent=1, default=cli.json_default))
-  write_csv(out / "metrics.csv", records)
+  results.write_json(out / "metrics.json", records)
+  results.write_csv(out / "metrics.csv", records)
   n_ok = sum(not r["fell"] for r in records)
   print(f"walked the full {duration:g} s: {n_ok}/{len(records)} in {wall:.1f} s wall")
   for r in records[:16]:
@@ -202,16 +193,12 @@ def main_checkpoint(args):
       table = replay.grid_table([r for r in records if r["robot"] == robot], g2)
       rows += [dict(robot=robot, **t) for t in table]
       ms, ls = g2["mass_scale"], g2["length_scale"]
-      shape = (len(ms), len(ls))
-      frac = np.asarray([t["walking_fraction"] for t in table]).reshape(shape).T
-      speed = np.asarray([t["mean_speed_mps"] for t in table]).reshape(shape).T
-      n = table[0]["learners"]
-      plots.heatmap(frac, ms, ls, out / f"robustness_walking_{robot}.png", "mass scale", "length scale",
-                    f"fraction walking {args.duration:g} s", f"{robot}: {n} learner(s), {saved.cfg.implementation}",
-                    vmin=0, vmax=1)
-      plots.heatmap(speed, ms, ls, out / f"robustness_speed_{robot}.png", "mass scale", "length scale",
-                    "mean speed of those walking (m/s)", f"{robot}: {n} learner(s), {saved.cfg.implementation}")
-    write_csv(out / "robustness.csv", rows)
+      what = f"{robot}: {table[0]['learners']} learner(s), {saved.cfg.implementation}"
+      plots.grid_heatmap(table, "walking_fraction", ms, ls, out / f"robustness_walking_{robot}.png",
+                         f"fraction walking {args.duration:g} s", what, vmin=0, vmax=1)
+      plots.grid_heatmap(table, "mean_speed_mps", ms, ls, out / f"robustness_speed_{robot}.png",
+                         "mean speed of those walking (m/s)", what)
+    results.write_csv(out / "robustness.csv", rows)
     print(f"robustness table and heatmaps in {out}")
 
   k = args.plot_instance

@@ -27,10 +27,7 @@ import time
 import jax
 import numpy as np
 
-from mjxbiped import checkpoint, cli, experiment, learn, plots, replay, sharding, stats
-
-LEARN_SWEPT = experiment.SWEPT_FIELDS
-
+from mjxbiped import checkpoint, cli, experiment, learn, plots, replay, results, sharding, stats
 
 # Options a resumed run may change; every other one is the saved run's.
 RESUME_FREE = ("out", "resume", "overwrite", "max_wall_seconds", "checkpoint_every", "keep_checkpoints",
@@ -96,7 +93,7 @@ def parser(suppress: bool = False):
                   help="on: at the end, every learner's final greedy policy walks the target with learning off "
                        "(summary.json frozen_*); off: skip it (a run's results are otherwise the same)")
   ap.add_argument("--log-learner", type=int, default=0, help="learner whose actions are plotted per trial (Fig. 6)")
-  cli.add_swept_args(ap, LEARN_SWEPT)
+  cli.add_swept_args(ap, cli.SWEPT)
   if suppress:
     for a in ap._actions:
       a.default = argparse.SUPPRESS
@@ -126,42 +123,61 @@ def resumed_args(args, argv):
   return argparse.Namespace(**merged)
 
 
+def _comma_list(name, text, cast, what):
+  try:
+    return tuple(cast(w) for w in str(text).split(","))
+  except ValueError:
+    raise ValueError(f"--{name.replace('_', '-')}: expected {what}, got {text!r}") from None
+
+
+def _tile_widths(text):
+  widths = _comma_list("tile_widths", text, float, "3 (s3_speed: 4) comma-separated numbers")
+  if len(widths) not in (3, 4):
+    raise ValueError(f"--tile-widths: expected 3 (s3_speed: 4) comma-separated widths, got {text!r}")
+  return widths
+
+
+def _action_tile(text):
+  tiles = _comma_list("action_tile", text, int, "whole numbers, comma-separated")
+  return tiles[0] if len(tiles) == 1 else tiles
+
+
+def _speed_range(text):
+  lo_hi = _comma_list("speed_range", text, float, "LO,HI in m/s")
+  if len(lo_hi) != 2:
+    raise ValueError(f"--speed-range: expected LO,HI, got {text!r}")
+  return lo_hi
+
+
+# The options whose command-line text is a list: how it becomes a typed value (a preset's own
+# values are typed already).
+TYPED = dict(tile_widths=_tile_widths, action_tile=_action_tile, speed_range=_speed_range)
+
+
 def resolve(args):
   """Preset values under the command line's; returns (learn.Config, experiment.Learners, options)."""
   if args.preset not in experiment.PRESETS:
     raise ValueError(f"--preset: unknown preset {args.preset!r}; known: {', '.join(experiment.PRESETS)}")
   preset = experiment.PRESETS[args.preset]
-  opt = {k: v for k, v in vars(args).items()}
-  for k, v in preset.items():
-    if opt.get(k) is None:
-      opt[k] = v
-  for name in LEARN_SWEPT:
+  opt = dict(vars(args))
+  value = {k: parse(opt[k]) for k, parse in TYPED.items() if opt[k] is not None}
+  for k, v in preset.options().items():
+    if opt[k] is None:
+      opt[k], value[k] = v, getattr(preset, k)
+  for name in cli.SWEPT:
     if opt[name] is None:
       opt[name] = cli.SWEPT[name][1]
   base = learn.Config()
   layout = base.cmac
-  def comma_list(name, cast, what):
-    try:
-      return tuple(cast(w) for w in str(opt[name]).split(","))
-    except ValueError:
-      raise ValueError(f"--{name.replace('_', '-')}: expected {what}, got {opt[name]!r}") from None
-
-  if opt["tile_widths"] is not None:
-    widths = comma_list("tile_widths", float, "3 (s3_speed: 4) comma-separated numbers")
-    if len(widths) not in (3, 4):
-      raise ValueError(f"--tile-widths: expected 3 (s3_speed: 4) comma-separated widths, got {opt['tile_widths']!r}")
-    layout = dataclasses.replace(layout, width=widths)
+  if "tile_widths" in value:
+    layout = dataclasses.replace(layout, width=value["tile_widths"])
   if opt["tilings"] is not None:
     layout = dataclasses.replace(layout, n_tilings=opt["tilings"])
-  if opt["action_tile"] is not None:
-    tiles = comma_list("action_tile", int, "whole numbers, comma-separated")
-    layout = dataclasses.replace(layout, action_tile=tiles[0] if len(tiles) == 1 else tiles)
+  if "action_tile" in value:
+    layout = dataclasses.replace(layout, action_tile=value["action_tile"])
   command = base.command
-  if opt["speed_range"] is not None:
-    lo_hi = comma_list("speed_range", float, "LO,HI in m/s")
-    if len(lo_hi) != 2:
-      raise ValueError(f"--speed-range: expected LO,HI, got {opt['speed_range']!r}")
-    command = dataclasses.replace(command, low=lo_hi[0], high=lo_hi[1])
+  if "speed_range" in value:
+    command = dataclasses.replace(command, low=value["speed_range"][0], high=value["speed_range"][1])
   if opt["speed_every"] is not None:
     command = dataclasses.replace(command, every=opt["speed_every"])
   if opt["speed_step"] is not None:
@@ -173,7 +189,7 @@ def resolve(args):
                      offsets=opt["offsets"] or base.offsets,
                      timestep=base.timestep if opt["timestep"] is None else opt["timestep"],
                      target=opt.get("target") or base.target).validate()
-  ns = argparse.Namespace(**{n: str(opt[n]) for n in LEARN_SWEPT if opt[n] is not None})
+  ns = argparse.Namespace(**{n: str(opt[n]) for n in cli.SWEPT if opt[n] is not None})
   conditions, swept = cli.instances_from_args(ns)
   who = experiment.Learners.grid(conditions, 1 if opt["num_seeds"] is None else opt["num_seeds"], args.first_seed)
   if not 0 <= args.log_learner < len(who):
@@ -201,18 +217,13 @@ def grid_plots(out, records, swept, cfg):
   the fraction of learners that reached it."""
   ms, ls = swept["mass_scale"], swept["length_scale"]
   for robot in swept["robot"]:
-    med, frac = np.full((len(ls), len(ms)), np.nan), np.full((len(ls), len(ms)), np.nan)
-    for i, lv in enumerate(ls):
-      for j, mv in enumerate(ms):
-        rs = [r for r in records if r["robot"] == robot and r["mass_scale"] == mv and r["length_scale"] == lv]
-        d = stats.describe([r["trials_to_target"] for r in rs], cfg.max_trials)
-        med[i, j], frac[i, j] = d["median"], d["success"]
-    n = len(records) // (len(ms) * len(ls) * len(swept["robot"]))
-    what = f"{robot}, {cfg.implementation}, {n} seeds per cell"
-    plots.heatmap(med, ms, ls, out / f"grid_trials_to_target_{robot}.png", "mass scale", "length scale",
-                  f"median trials to 100 s (not reached: {cfg.max_trials + 1})", what, fmt="{:.0f}")
-    plots.heatmap(frac, ms, ls, out / f"grid_success_{robot}.png", "mass scale", "length scale",
-                  "fraction reaching 100 s", what, vmin=0, vmax=1)
+    table = results.on_grid([r for r in records if r["robot"] == robot], dict(mass_scale=ms, length_scale=ls),
+                            lambda rs: stats.describe([r["trials_to_target"] for r in rs], cfg.max_trials))
+    what = f"{robot}, {cfg.implementation}, {table[0]['n']} seeds per cell"
+    plots.grid_heatmap(table, "median", ms, ls, out / f"grid_trials_to_target_{robot}.png",
+                       f"median trials to 100 s (not reached: {cfg.max_trials + 1})", what, fmt="{:.0f}")
+    plots.grid_heatmap(table, "success", ms, ls, out / f"grid_success_{robot}.png", "fraction reaching 100 s", what,
+                       vmin=0, vmax=1)
 
 
 def gpu_expected() -> bool:
@@ -259,7 +270,7 @@ def main(argv=None):
         f"learners, {cfg.implementation}, ≤ {cfg.max_trials} trials each, on {mesh.size} × {dev.platform} "
         f"({dev.device_kind})", flush=True)
   if not args.resume and lead:
-    experiment.write_json(out / "config.json", dict(
+    results.write_json(out / "config.json", dict(
         preset=args.preset, options=opt, learn=dataclasses.asdict(cfg), implementation=dataclasses.asdict(cfg.impl),
         conditions=[dataclasses.asdict(c) for c in who.conditions], seeds=sorted(set(who.seeds)),
         seed_varies=f"CMAC tiling offsets ({cfg.offsets}), from fold_in(key(base_seed), seed)",
@@ -290,10 +301,10 @@ def main(argv=None):
   if jax.process_count() > 1:  # each process's share: the learners on its devices
     per = info["batch"] // jax.process_count()
     mine = range(jax.process_index() * per, min((jax.process_index() + 1) * per, len(who)))
-    experiment.write_json(out / f"summary.process{jax.process_index()}.json", [records[k] for k in mine])
+    results.write_json(out / f"summary.process{jax.process_index()}.json", [records[k] for k in mine])
     if not lead:
       return
-  experiment.write_json(out / "summary.json", records)
+  results.write_json(out / "summary.json", records)
   experiment.write_curves(out / "learning_curves.csv", who, ln)
 
   by_cond = {}
@@ -311,7 +322,7 @@ def main(argv=None):
           **stats.describe([records[k]["trials_to_frozen"] for k in ks], cfg.max_trials, within=90),
           extra_trials_median=float(np.median(extra)) if extra else None,
           extra_trials_mean=float(np.mean(extra)) if extra else None)
-  experiment.write_json(out / "stats.json", dict(run=info, conditions=by_cond))
+  results.write_json(out / "stats.json", dict(run=info, conditions=by_cond))
   ph = info["phases"]
   print(f"done in {info['wall_s']:.0f} s wall (main batch {ph['main']['wall_s']:.0f} s, CPU tail {ph['tail']['wall_s']:.0f} s; "
         f"{info['compile_s']:.0f} s of it waiting on compiles), "

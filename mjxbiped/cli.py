@@ -15,7 +15,8 @@ from mjxbiped import robots, sweep
 from mjxbiped.controller import FOOT_X
 from mjxbiped.walk import Instance
 
-# Swept options: name → (cast, default, help). Each takes `v`, `a,b,c` or `LO:HI:N`.
+# Swept options, one per `walk.Instance` field: name → (cast, default, help). Each takes `v`,
+# `a,b,c` or `LO:HI:N`.
 SWEPT = {
     "robot": (str, "spring_flamingo", "spring_flamingo or m2 (a list sweeps both)"),
     "mass_scale": (float, "1.0", "factor on every link's mass (and inertia)"),
@@ -64,14 +65,6 @@ def prepare_out(path, files, overwrite: bool, hint: str = "--overwrite to replac
                      "or choose another --out")
   out.mkdir(parents=True, exist_ok=True)
   return out
-
-
-def json_default(v):
-  if isinstance(v, np.generic):
-    return v.item()
-  if isinstance(v, np.ndarray):
-    return v.tolist()
-  raise TypeError(f"not JSON serialisable: {type(v)}")
 
 
 def format_metrics(r: dict) -> str:

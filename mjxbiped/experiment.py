@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import pathlib
 import time
 from typing import Callable, Sequence
@@ -19,10 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import checkpoint, learn, rollout, sharding, shrinking, walk
+from mjxbiped import checkpoint, learn, results, rollout, sharding, shrinking, walk
 
-SWEPT_FIELDS = ("robot", "mass_scale", "length_scale", "swing_time", "step_length", "initial_speed",
-                "desired_speed", "ankle_control", "ankle_gain")
 # Fields a saved run's conditions may lack, with the value those runs used: B_a was 20 N s for
 # both robots before it became an option.
 OLD_DEFAULTS = dict(ankle_gain=20.0)
@@ -219,78 +216,91 @@ def summary(cfg: learn.Config, who: Learners, ln, dt: float, frozen=None) -> lis
     inst = who.conditions[who.cond[k]]
     ttt, ttf = int(ln.trials_to_target[k]), int(ln.trials_to_frozen[k])
     rec = dict(learner=k, seed=who.seeds[k], condition=who.cond[k], implementation=cfg.implementation,
-               **{f: getattr(inst, f) for f in SWEPT_FIELDS},
+               **dataclasses.asdict(inst),
                trials_to_target=ttt if ttt > 0 else None, success=ttt > 0, done=bool(ln.done[k]),
                trials_run=int(np.sum(~np.isnan(ln.curve[k]))), max_trials=cfg.max_trials)
     if frozen is not None:
       rec.update(frozen_walked_s=float(frozen[0][k]), frozen_success=bool(frozen[1][k]))
     if cfg.target == "frozen":
       rec.update(trials_to_frozen=ttf if ttf > 0 else None)
-    rec.update({key: (bool(v[k]) if v.dtype == bool else int(v[k]) if key == "steps" else float(v[k]))
-                for key, v in walking.items()})
+    rec.update(results.metric_record(walking, k))
     out.append(rec)
   return out
 
 
 def write_curves(path: pathlib.Path, who: Learners, ln):
-  """learning_curves.csv in long form: one row per learner and trial run."""
+  """learning_curves.csv in long form: one row per learner and trial run, with its condition."""
   with open(path, "w", newline="") as f:
     w = csv.writer(f)
-    w.writerow(["learner", "seed", "condition", "trial", "walked_s", *SWEPT_FIELDS])
+    fields = [f.name for f in dataclasses.fields(walk.Instance)]
+    w.writerow(["learner", "seed", "condition", "trial", "walked_s", *fields])
     for k in range(len(who)):
-      inst = who.conditions[who.cond[k]]
+      inst = dataclasses.astuple(who.conditions[who.cond[k]])
       for t, v in enumerate(ln.curve[k]):
         if not np.isnan(v):
-          w.writerow([k, who.seeds[k], who.cond[k], t + 1, f"{v:.3f}", *(getattr(inst, f) for f in SWEPT_FIELDS)])
+          w.writerow([k, who.seeds[k], who.cond[k], t + 1, f"{v:.3f}", *inst])
 
 
-def write_json(path: pathlib.Path, obj):
-  path.write_text(json.dumps(obj, indent=1, default=lambda v: v.item() if isinstance(v, np.generic) else str(v)))
+@dataclasses.dataclass(frozen=True)
+class Preset:
+  """A named run: the train.py options it sets, typed (None: not set). Swept options are in
+  sweep.py's syntax (a value, a list a,b,c or a range LO:HI:N), as on the command line."""
+
+  implementation: str
+  num_seeds: int
+  max_trials: int
+  robot: str
+  swing_time: str | None = None
+  step_length: str | None = None
+  initial_speed: str | None = None
+  ankle_control: str | None = None
+  mass_scale: str | None = None
+  length_scale: str | None = None
+  tilings: int | None = None
+  tile_widths: tuple[float, ...] | None = None
+  action_tile: int | tuple[int, ...] | None = None  # a tuple cycles over the tilings
+
+  def options(self) -> dict:
+    """The options set, as config.json records them (a tuple as its command-line list a,b,c)."""
+    return {f.name: ",".join(map(str, v)) if isinstance(v, tuple) else v
+            for f in dataclasses.fields(self) if (v := getattr(self, f.name)) is not None}
 
 
 # Finer tiles than S1's default layout, for the tasks where what walks is a narrow band of the
 # action in (ẋ⁺, x_ha⁺): S2's swing times, and S1's foot placement at long swing times (T_s 0.4
 # learned in 24/24 runs with it, against 3/8 with the default; s1_swing_cmac_exploration.json).
 # Each preset sets its own action tile (below).
-FINE_CMAC = dict(tile_widths="0.25,0.05,1.0", tilings=32)
+FINE_CMAC = dict(tile_widths=(0.25, 0.05, 1.0), tilings=32)
 
 # Named presets: the paper's experiments (§VI), and a small default sweep for a 2-core CPU.
-# Each maps command-line option names to their values (swept options in the one syntax).
 PRESETS = {
-    "default": dict(implementation="s1", robot="spring_flamingo", swing_time="0.3", ankle_control="on,off",
-                    num_seeds=4, max_trials=20),
-    "s1": dict(implementation="s1", robot="spring_flamingo", swing_time="0.3", ankle_control="on",
-               num_seeds=64, max_trials=100),
-    "s1_limp": dict(implementation="s1", robot="spring_flamingo", swing_time="0.3", ankle_control="off",
-                    num_seeds=64, max_trials=100),
+    "default": Preset("s1", 4, 20, robot="spring_flamingo", swing_time="0.3", ankle_control="on,off"),
+    "s1": Preset("s1", 64, 100, robot="spring_flamingo", swing_time="0.3", ankle_control="on"),
+    "s1_limp": Preset("s1", 64, 100, robot="spring_flamingo", swing_time="0.3", ankle_control="off"),
     # 9 actions (0.09 m of x_f) per action tile: with weights at 0 and ties to the first action,
     # a new state's failures walk x_f up by one tile each, 0 → 0.09 → 0.18 m, and 0.18–0.20 is
     # what walks at T_s 0.5 (6 per tile took three failures to get there: median 54 against
     # 38.5 trials, 90.6–93.8 % against 96.5 % within 90 over 256 seeds; s1_swing_cmac_exploration.json).
-    "s1_swing_sweep": dict(implementation="s1", robot="spring_flamingo", swing_time="0.2,0.3,0.4,0.5",
-                           initial_speed="0", ankle_control="on", num_seeds=64, max_trials=150,
-                           **FINE_CMAC, action_tile=9),
+    "s1_swing_sweep": Preset("s1", 64, 150, robot="spring_flamingo", swing_time="0.2,0.3,0.4,0.5",
+                             initial_speed="0", ankle_control="on", **FINE_CMAC, action_tile=9),
     # S2: action tiles 6 and 21 swing times wide on alternate tilings, so a failure also lowers
     # the half of the action set around the failed swing time at that state (medians SF 42.5,
     # M2 34 over 64 seeds each, H100, against 71 and 28 with 6 everywhere; 41 wide left 2 of 64
     # SF learners repeating one failing trial; results/explorations/s2_cmac_exploration.json).
     # 300 trials: at 100 and B_a 20, a quarter to a half of the SF learners were still censored.
-    "s2_sf": dict(implementation="s2", robot="spring_flamingo", step_length="0.3", num_seeds=64, max_trials=300,
-                  **FINE_CMAC, action_tile="6,21"),
-    "s2_m2": dict(implementation="s2", robot="m2", step_length="0.3", num_seeds=64, max_trials=300,
-                  **FINE_CMAC, action_tile="6,21"),
+    "s2_sf": Preset("s2", 64, 300, robot="spring_flamingo", step_length="0.3", **FINE_CMAC, action_tile=(6, 21)),
+    "s2_m2": Preset("s2", 64, 300, robot="m2", step_length="0.3", **FINE_CMAC, action_tile=(6, 21)),
     # S3: the fine layout with 9 actions (0.18 s of T_s) along the action axis, the fastest of the
     # layouts and step sizes tried on seeds 0-7 (results/explorations/s3_reward_exploration.json).
-    "s3_m2": dict(implementation="s3", robot="m2", step_length="0.25", num_seeds=64, max_trials=100,
-                  **FINE_CMAC, action_tile=9),
+    "s3_m2": Preset("s3", 64, 100, robot="m2", step_length="0.25", **FINE_CMAC, action_tile=9),
     # S3 following a desired speed drawn from 0.5-0.9 m/s every 4 strides, ẋ_d one more input
     # (speed.py), the fine layout with ẋ_d tiles 0.4 m/s wide: on seeds 0-15, 8 of 16 reached
     # 100 s by ~100 trials each against 2 of 16 with 0.1 m/s (results/explorations/s3_speed_exploration.json).
-    "s3_speed": dict(implementation="s3_speed", robot="m2", step_length="0.25", num_seeds=64, max_trials=200,
-                     tile_widths="0.25,0.05,1.0,0.4", tilings=32, action_tile=9),
-    "s3_speed_sf": dict(implementation="s3_speed", robot="spring_flamingo", step_length="0.3", num_seeds=64,
-                        max_trials=200, tile_widths="0.25,0.05,1.0,0.4", tilings=32, action_tile=9),
+    "s3_speed": Preset("s3_speed", 64, 200, robot="m2", step_length="0.25", tile_widths=(0.25, 0.05, 1.0, 0.4),
+                       tilings=32, action_tile=9),
+    "s3_speed_sf": Preset("s3_speed", 64, 200, robot="spring_flamingo", step_length="0.3",
+                          tile_widths=(0.25, 0.05, 1.0, 0.4), tilings=32, action_tile=9),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.
-    "robustness_grid": dict(implementation="s1", robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
-                            length_scale="0.85:1.15:5", ankle_control="on", num_seeds=16, max_trials=100),
+    "robustness_grid": Preset("s1", 16, 100, robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
+                              length_scale="0.85:1.15:5", ankle_control="on"),
 }

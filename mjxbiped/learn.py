@@ -47,7 +47,7 @@ def _grid(lo, hi, step):
 
 
 IMPLEMENTATIONS = {
-    "s1": Implementation(ctl.FOOT_X, _grid(0.0, 0.20, 0.01), (-0.1, 1.3, 0.5), -1.0, 0.9, False),
+    "s1": Implementation(ctl.FOOT_X, _grid(0.0, 0.20, 0.01), rollout.S1_BOUNDS, -1.0, 0.9, False),
     "s2": Implementation(ctl.SWING_TIME, _grid(0.20, 1.00, 0.02), (-0.1, 1.5, 0.5), -1.0, 0.9, False),
     "s3": Implementation(ctl.SWING_TIME, _grid(0.20, 1.00, 0.02), (-0.1, 1.3, 0.7), -1.0, 0.0, True, 0.5),
     "s3_speed": Implementation(ctl.SWING_TIME, _grid(0.20, 1.00, 0.02), (-0.1, 1.3, 0.7), -1.0, 0.0, True, 0.5,

@@ -206,3 +206,10 @@ def heatmap(values, xs, ys, path, xlabel: str, ylabel: str, cbar_label: str, tit
       ax.text(j, i, fmt.format(v), ha="center", va="center", fontsize="small", color="w" if light else "k")
   fig.colorbar(im, ax=ax, label=cbar_label)
   return _save(fig, path, title)
+
+
+def grid_heatmap(table, key: str, ms, ls, path, cbar_label: str, title: str, **kw):
+  """`heatmap` of `row[key]` over a mass × length grid, `table` one row per cell, mass-major
+  (`results.on_grid` over mass_scale, then length_scale); rows of the map: length scales."""
+  values = np.asarray([row[key] for row in table], np.float64).reshape(len(ms), len(ls)).T
+  return heatmap(values, ms, ls, path, "mass scale", "length scale", cbar_label, title, **kw)

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import agent, checkpoint, experiment, learn, reference, rollout, sharding, sweep, walk
+from mjxbiped import agent, checkpoint, experiment, learn, reference, results, rollout, sharding, sweep, walk
 
 GRID_NAMES = ("mass_scale", "length_scale")
 GRID_RANGE = (0.5, 2.0)  # scale factors a robustness grid may take (models stay physical)
@@ -146,8 +146,7 @@ def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instanc
   records = []
   for i, (k, inst) in enumerate(zip(rows, insts)):
     r = dict(learner=int(k), seed=saved.who.seeds[k], **dataclasses.asdict(inst))
-    r.update({key: (bool(v[i]) if v.dtype == bool else int(v[i]) if key == "steps" else float(v[i]))
-              for key, v in metrics.items()})
+    r.update(results.metric_record(metrics, i))
     r.update(duration_s=seconds, engine=engine, timestep=dt)
     records.append(r)
   return records, rec
@@ -155,10 +154,8 @@ def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instanc
 
 def grid_table(records: Sequence[dict], grid: dict[str, list[float]]) -> list[dict]:
   """Per grid cell: learners evaluated, fraction walking the whole duration, their mean speed."""
-  rows = []
-  for cell in sweep.product(grid):
-    rs = [r for r in records if all(abs(r[n] - v) < 1e-9 for n, v in cell.items())]
+  def walking(rs):
     ok = [r for r in rs if not r["fell"]]
-    rows.append(dict(**cell, learners=len(rs), walking_fraction=len(ok) / max(len(rs), 1),
-                     mean_speed_mps=float(np.mean([r["mean_speed_mps"] for r in ok])) if ok else float("nan")))
-  return rows
+    return dict(learners=len(rs), walking_fraction=len(ok) / max(len(rs), 1),
+                mean_speed_mps=float(np.mean([r["mean_speed_mps"] for r in ok])) if ok else float("nan"))
+  return results.on_grid(records, grid, walking)

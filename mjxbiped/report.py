@@ -26,7 +26,7 @@ from typing import Callable
 
 import numpy as np
 
-from mjxbiped import stats
+from mjxbiped import results, stats
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 RUNS = "runs.json"
@@ -154,7 +154,7 @@ def run(out: pathlib.Path, experiments, first_seed: int, extra: list[str], overw
       raise SystemExit(f"report: {e.name} failed (exit {proc.returncode}); the runs before it are in {out}")
     log[e.name] = dict(command="python " + shlex.join([c for c in cmd if c != "--overwrite"]), process_wall_s=wall,
                        started=started, commit=commit_id)
-    (out / RUNS).write_text(json.dumps(log, indent=1))
+    results.write_json(out / RUNS, log)
   render(out)
 
 

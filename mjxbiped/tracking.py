@@ -8,8 +8,6 @@ every walker the stance ankle's speed control (eq. 4) takes the commanded ẋ_d.
 
 from __future__ import annotations
 
-import csv
-import json
 import pathlib
 import time
 from typing import Sequence
@@ -18,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import agent, checkpoint, cli, learn, plots, policies, replay, speed, walk
+from mjxbiped import agent, checkpoint, cli, learn, plots, policies, replay, results, speed, walk
 from mjxbiped import controller as ctl
 
 STRIDE_FIELDS = ("policy", "learner", "seed", "schedule", "stride", "time", "commanded", "vpcom", "mean_speed", "settled")
@@ -194,10 +192,7 @@ def compare(runs: Sequence[str], saved: Sequence[replay.Saved], learners: Sequen
           f"p90 {summ['rms_mean_speed_p90']:.3f} m/s")
   record = dict(schedules={n: pairs[n] for n in names}, seconds=lengths, settle_strides=settle, runs=list(runs),
                 table=table, walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
-  (out / "tracking.json").write_text(json.dumps(record, indent=1, default=cli.json_default))
-  with open(out / "strides.csv", "w", newline="") as f:
-    w = csv.DictWriter(f, STRIDE_FIELDS)
-    w.writeheader()
-    w.writerows(per_stride)
+  results.write_json(out / "tracking.json", record)
+  results.write_csv(out / "strides.csv", per_stride, STRIDE_FIELDS)
   figure(panels, lengths, out / "tracking.png", f"ẋ_d and speeds per stride (RMS from stride {settle} after a change)")
   print(f"tracking table, strides and figure in {out}")

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxbiped import controller as ctl
-from mjxbiped import policies, robots, rollout
+from mjxbiped import policies, results, robots, rollout
 
 SWING_TIME_RANGE = (0.20, 1.00)  # s; the paper's action set of Tables III–IV
 
@@ -51,8 +51,9 @@ class Instance:
       v = getattr(self, name)
       if not math.isfinite(v) or v <= 0:
         raise ValueError(f"{name} must be positive, got {v}")
-    if not math.isfinite(self.initial_speed) or not 0 <= self.initial_speed <= 1.3:
-      raise ValueError(f"initial_speed must lie in [0, 1.3] m/s (inside the failure bounds), got {self.initial_speed}")
+    v_high = rollout.S1_BOUNDS[1]
+    if not math.isfinite(self.initial_speed) or not 0 <= self.initial_speed <= v_high:
+      raise ValueError(f"initial_speed must lie in [0, {v_high}] m/s (inside the failure bounds), got {self.initial_speed}")
     if not isinstance(self.ankle_gain, (int, float)) or not math.isfinite(self.ankle_gain) or self.ankle_gain < 0:
       raise ValueError(f"ankle_gain must be >= 0, got {self.ankle_gain}")
     return self
@@ -126,8 +127,7 @@ def run_heuristic(instances: Sequence[Instance], duration: float, record_every: 
   metrics = rollout.summarize(jax.device_get(sim.metrics), dt)
   records = []
   for k, inst in enumerate(instances):
-    r = {key: (bool(v[k]) if v.dtype == bool else int(v[k]) if key == "steps" else float(v[k]))
-         for key, v in metrics.items()}
+    r = results.metric_record(metrics, k)
     r.update(robot=inst.robot, mass_scale=inst.mass_scale, length_scale=inst.length_scale,
              swing_time=inst.swing_time, initial_speed=inst.initial_speed,
              ankle_control=inst.ankle_control, ankle_gain=inst.ankle_gain, duration_s=n_steps * dt)

@@ -23,7 +23,7 @@ import time
 import jax
 import numpy as np
 
-from mjxbiped import checkpoint, cli, replay
+from mjxbiped import checkpoint, cli, replay, results
 
 RECORD_EVERY = 10  # physics steps per sample: a hand-over (0.03 s) spans at least one sample
 HANDOVER, SINGLE = (7, 8), (5, 6)  # the paper's state numbers
@@ -147,7 +147,7 @@ def main(argv=None):
                 date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 device=f"{dev.platform} ({dev.device_kind})", versions=checkpoint.versions(), wall_s=walls,
                 summary=summary, plotted_learner=k_plot, learners=rows)
-  (out / "study.json").write_text(json.dumps(result, indent=1, default=cli.json_default))
+  results.write_json(out / "study.json", result)
   lines = [f"| engine | dt (s) | walk {args.duration:g} s |", "|---|---|---|",
            f"| MJX float32 | {dt:g} | {walks['mjx']:.1%} |", f"| C MuJoCo float64 | {dt:g} | {walks['c']:.1%} |",
            f"| MJX float32 | {dt / 2:g} | {walks['mjx_half_dt']:.1%} |", "",

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import train
-from mjxbiped import agent, experiment, learn, replay, walk
+from mjxbiped import agent, cli, experiment, learn, replay, walk
 
 TARGET_S = 5.0
 CFG = learn.Config(implementation="s1", max_trials=12, target_s=TARGET_S)
@@ -183,7 +183,7 @@ def test_stride_log(trained):
 def test_summary_records(trained, tmp_path):
   ln, info, _ = trained
   records = experiment.summary(CFG, WHO, ln, info["dt"])
-  fields = {"learner", "seed", "condition", "implementation", *experiment.SWEPT_FIELDS, "trials_to_target",
+  fields = {"learner", "seed", "condition", "implementation", *cli.SWEPT, "trials_to_target",
             "success", "done", "trials_run", "max_trials", "fell", "walked_s", "distance_m", "mean_speed_mps",
             "mean_hip_height_m", "steps", "mean_step_length_m"}
   assert len(records) == len(WHO)
@@ -191,7 +191,7 @@ def test_summary_records(trained, tmp_path):
     assert set(r) == fields, set(r) ^ fields
     inst = WHO.conditions[WHO.cond[k]]
     assert (r["learner"], r["seed"], r["condition"], r["implementation"]) == (k, WHO.seeds[k], WHO.cond[k], "s1")
-    assert all(r[f] == getattr(inst, f) for f in experiment.SWEPT_FIELDS)
+    assert all(r[f] == getattr(inst, f) for f in cli.SWEPT)
     ttt = int(ln.trials_to_target[k])
     assert r["trials_to_target"] == (ttt or None) and r["success"] == (ttt > 0)
     assert r["done"] is True and r["max_trials"] == CFG.max_trials
