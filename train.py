@@ -159,6 +159,8 @@ def resolve(args):
   if args.preset not in experiment.PRESETS:
     raise ValueError(f"--preset: unknown preset {args.preset!r}; known: {', '.join(experiment.PRESETS)}")
   preset = experiment.PRESETS[args.preset]
+  # opt: every option as config.json records it (and a resume reads it back as command-line
+  # text); value: the typed value of each TYPED option set, the command line's parsed once.
   opt = dict(vars(args))
   value = {k: parse(opt[k]) for k, parse in TYPED.items() if opt[k] is not None}
   for k, v in preset.options().items():
