@@ -8,8 +8,6 @@ every walker the stance ankle's speed control (eq. 4) takes the commanded ẋ_d.
 
 from __future__ import annotations
 
-import csv
-import json
 import pathlib
 import time
 from typing import Sequence
@@ -18,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import agent, checkpoint, cli, learn, plots, policies, replay, speed, walk
+from mjxbiped import agent, checkpoint, cli, learn, plots, policies, replay, results, speed, walk
 from mjxbiped import controller as ctl
 
 STRIDE_FIELDS = ("policy", "learner", "seed", "schedule", "stride", "time", "commanded", "vpcom", "mean_speed", "settled")
@@ -47,23 +45,23 @@ def run_learners(saved: replay.Saved, learners: Sequence[int], schedules: Sequen
   cfg = saved.cfg
   insts = replay.instances(saved, learners, [{}] * len(schedules))
   rows = np.repeat(np.asarray(learners), len(schedules))
-  model, g, gains, task, dt = walk.build_batch(insts, cfg.timestep)
+  env, dt = walk.build_batch(insts, cfg.timestep, cfg.impl.bounds)
   states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
   cmds = _commands(schedules, np.tile(np.arange(len(schedules)), len(learners)))
   n_steps = int(round(duration / dt))
   fn = speed.simulate(cfg.impl.action, greedy(cfg), n_steps, int(duration / MIN_STRIDE_S) + 2,
                       cfg.impl.commanded and cfg.command.scale_step)
-  sim, log = fn(model, g, gains, task, walk.bounds(len(insts), cfg.impl.bounds), states, cmds)
+  sim, log = fn(env, states, cmds)
   return _metrics(sim, dt), jax.device_get(log)
 
 
 def run_heuristic(inst: walk.Instance, schedules: Sequence[speed.Schedule], duration: float, timestep=None):
   """The LIP foot placement (S1 action), given the commanded ẋ_d, walks every schedule."""
-  (model, g, gains, task, bounds, pp), dt = walk.heuristic_inputs([inst] * len(schedules), timestep)
+  (env, pp), dt = walk.heuristic_inputs([inst] * len(schedules), timestep)
   policy = lambda p, obs, v: policies.lip_foot_placement(p._replace(desired_speed=v), obs)
   n_steps = int(round(duration / dt))
   fn = speed.simulate(ctl.FOOT_X, policy, n_steps, int(duration / MIN_STRIDE_S) + 2)
-  sim, log = fn(model, g, gains, task, bounds, pp, _commands(schedules, range(len(schedules))))
+  sim, log = fn(env, pp, _commands(schedules, range(len(schedules))))
   return _metrics(sim, dt), jax.device_get(log)
 
 
@@ -194,10 +192,7 @@ def compare(runs: Sequence[str], saved: Sequence[replay.Saved], learners: Sequen
           f"p90 {summ['rms_mean_speed_p90']:.3f} m/s")
   record = dict(schedules={n: pairs[n] for n in names}, seconds=lengths, settle_strides=settle, runs=list(runs),
                 table=table, walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
-  (out / "tracking.json").write_text(json.dumps(record, indent=1, default=cli.json_default))
-  with open(out / "strides.csv", "w", newline="") as f:
-    w = csv.DictWriter(f, STRIDE_FIELDS)
-    w.writeheader()
-    w.writerows(per_stride)
+  results.write_json(out / "tracking.json", record)
+  results.write_csv(out / "strides.csv", per_stride, STRIDE_FIELDS)
   figure(panels, lengths, out / "tracking.png", f"ẋ_d and speeds per stride (RMS from stride {settle} after a change)")
   print(f"tracking table, strides and figure in {out}")
