@@ -284,10 +284,13 @@ def main(argv=None):
         device=f"{dev.platform} ({dev.device_kind})", versions=checkpoint.versions()))
 
   def progress(i):
+    if i["chunks_run"] == 1:
+      print(f"  compiled the learning step in {i['compile_s']:.0f} s", flush=True)
     print(f"  sim {i['sim_s']:7.0f} s | wall {i['wall_s']:6.0f} s | trials {i['trials']:6d} | "
           f"done {i['done']}/{i['learners']} | reached 100 s {i['succeeded']} | {i['steps_per_s']:.3g} steps/s"
           + (" | tail on CPU" if i.get("where") == "tail" else ""), flush=True)
 
+  print(f"compiling the learning step for {len(who)} learners ({cfg.implementation}) ...", flush=True)
   try:
     ln, info = experiment.run(cfg, who, args.base_seed, args.chunk_seconds, progress, args.max_wall_seconds,
                               ckpt, args.checkpoint_every, args.resume, args.devices, args.min_batch,
@@ -302,6 +305,8 @@ def main(argv=None):
   # Every learner's final greedy policy walks with learning off: the weights a learner ends with
   # are not those of the trial that walked (it learns during that trial too).
   t = time.perf_counter()
+  if args.frozen_walk == "on":
+    print(f"walking every final greedy policy {cfg.target_s:g} s with learning off ...", flush=True)
   frozen = replay.frozen(cfg, who, ln.agent, args.devices) if args.frozen_walk == "on" else None
   info["frozen_walk_wall_s"] = time.perf_counter() - t
   records = experiment.summary(cfg, who, ln, info["dt"], frozen)

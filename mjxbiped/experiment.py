@@ -181,6 +181,7 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
       phase = phases[shr.where]
       phase.update(chunks=phase["chunks"] + 1, wall_s=phase["wall_s"] + wall, steps=phase["steps"] + chunk)
       info["steps_per_s"] = ln.done.shape[0] * chunk / wall
+      info.update(chunks_run=chunks - first, compile_s=advance.seconds)  # by this process
       info["where"] = shr.where
       if checkpoints is not None and checkpoint_every and chunks % checkpoint_every == 0:
         checkpoints.save(chunks, merged(), run_id, shr.held())
