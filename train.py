@@ -86,7 +86,7 @@ def parser(suppress: bool = False):
                        "once an evaluation trial after such a trial (greedy, learning off) walks 100 s too")
   ap.add_argument("--frozen-starts", default=None, metavar="DV,...",
                   help="with --target frozen: initial-speed offsets (m/s) of further evaluation trials that must walk "
-                       "too, e.g. -0.02,0.02 (a policy that walks from nearby starts also walks in C MuJoCo)")
+                       "too, e.g. --frozen-starts=-0.02,0.02 (a policy that walks from nearby starts also walks in C MuJoCo)")
   ap.add_argument("--chunk-seconds", type=float, default=10.0,
                   help="simulated seconds per jitted chunk: progress, checkpoints, batch shrinking and the "
                        "wall-time limit act between chunks")

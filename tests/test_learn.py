@@ -259,10 +259,12 @@ def test_further_frozen_starts_finish_at_or_after_the_nominal_one(frozen_target)
   np.testing.assert_array_equal(ln.trials_to_target, frozen_target[0].trials_to_target)
   assert np.all((ttf == 0) | ((nominal > 0) & (ttf >= nominal))), (nominal, ttf)
   assert np.any(ttf > 0), "premise: a learner done under the further starts"
-  for dv in (0.0, *starts):
-    shifted = [dataclasses.replace(c, initial_speed=c.initial_speed + dv) for c in WHO.conditions]
-    _, walks = replay.frozen(CFG, experiment.Learners(tuple(shifted), WHO.cond, WHO.seeds), ln.agent)
-    np.testing.assert_array_equal(walks[ttf > 0], True)
+  # The final policies from all three starts, in one batch.
+  dvs, n_c = (0.0, *starts), len(WHO.conditions)
+  shifted = tuple(dataclasses.replace(c, initial_speed=c.initial_speed + dv) for dv in dvs for c in WHO.conditions)
+  who = experiment.Learners(shifted, tuple(c + j * n_c for j in range(len(dvs)) for c in WHO.cond), WHO.seeds * len(dvs))
+  _, walks = replay.frozen(CFG, who, jax.tree.map(lambda a: np.concatenate([a] * len(dvs)), ln.agent))
+  np.testing.assert_array_equal(walks.reshape(len(dvs), -1)[:, ttf > 0], True)
 
 
 def test_frozen_starts_are_refused_without_the_frozen_target():
