@@ -301,7 +301,8 @@ def main(argv=None):
     print(f"resumed from checkpoint step {info['first_chunk']} of {out / 'checkpoints'}")
   if info["stopped_early"]:
     print(f"stopped at the wall-time limit: {info['learners'] - info['done']} learner(s) not done "
-          "(their trials_to_target is null; stats.json records stopped_early)")
+          f"(their {'trials_to_frozen' if cfg.target == 'frozen' else 'trials_to_target'} is null; "
+          "stats.json records stopped_early)")
   # Every learner's final greedy policy walks with learning off: the weights a learner ends with
   # are not those of the trial that walked (it learns during that trial too).
   t = time.perf_counter()
