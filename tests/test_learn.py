@@ -250,7 +250,7 @@ def test_frozen_target_finishes_at_or_after_the_papers_count(trained, frozen_tar
 
 def test_further_frozen_starts_finish_at_or_after_the_nominal_one(frozen_target):
   """With evaluation trials from initial speeds v0 ± 0.05 too, a learner is done no earlier than
-  with the nominal one alone, and where it is done its policy walks from all three starts."""
+  with the nominal one alone, and where it is done its policy walks from the shifted starts."""
   starts = (-0.05, 0.05)
   cfg = dataclasses.replace(CFG, target="frozen", frozen_starts=starts)
   ln, _ = REAL_RUN(cfg, WHO, chunk_s=CHUNK_S)
@@ -259,8 +259,9 @@ def test_further_frozen_starts_finish_at_or_after_the_nominal_one(frozen_target)
   np.testing.assert_array_equal(ln.trials_to_target, frozen_target[0].trials_to_target)
   assert np.all((ttf == 0) | ((nominal > 0) & (ttf >= nominal))), (nominal, ttf)
   assert np.any(ttf > 0), "premise: a learner done under the further starts"
-  # The final policies from all three starts, in one batch.
-  dvs, n_c = (0.0, *starts), len(WHO.conditions)
+  # The final policies from the shifted starts, in one batch of the fixture's size (no new
+  # compile); from the nominal start the evaluation walked, and a done learner no longer learns.
+  dvs, n_c = starts, len(WHO.conditions)
   shifted = tuple(dataclasses.replace(c, initial_speed=c.initial_speed + dv) for dv in dvs for c in WHO.conditions)
   who = experiment.Learners(shifted, tuple(c + j * n_c for j in range(len(dvs)) for c in WHO.cond), WHO.seeds * len(dvs))
   _, walks = replay.frozen(CFG, who, jax.tree.map(lambda a: np.concatenate([a] * len(dvs)), ln.agent))
