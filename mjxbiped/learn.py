@@ -234,7 +234,7 @@ def make(cfg: Config):
   actions = jnp.asarray(impl.actions, jnp.float32)
   hp = agent.Hyper(alpha=cfg.alpha, gamma=impl.gamma, epsilon=cfg.epsilon, r_fail=impl.r_fail)
 
-  starts = (0.0, *cfg.frozen_starts)  # initial-speed offsets of the evaluation trials, in order
+  n_evaluations = 1 + len(cfg.frozen_starts)
 
   def init(env: rollout.Env, key) -> Learner:
     k_agent, key = jax.random.split(key)
@@ -252,7 +252,8 @@ def make(cfg: Config):
                    curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,
                    log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0), command=command)
 
-  def step(env: rollout.Env, ln: Learner) -> Learner:
+  def step(env: rollout.Env, ln: Learner, starts=None) -> Learner:
+    """One physics step; `starts`: `evaluation_starts(cfg, env)` (with frozen_starts only)."""
     dt = env.model.opt.timestep
     # Q(x′, ·) once per physics step serves the policy and the TD target alike; reading the
     # weights once also lets XLA update them in place instead of copying the table.
@@ -301,8 +302,8 @@ def make(cfg: Config):
       evaluate_next, walks_frozen = jnp.bool_(False), jnp.bool_(False)
       done = ln.done | reached | (ended & (ln.trial >= cfg.max_trials))
     else:  # a learning trial that walked is followed by evaluation trials of the same number
-      evaluate_next = reached & (ln.evaluation < len(starts))
-      walks_frozen = reached & (ln.evaluation == len(starts))
+      evaluate_next = reached & (ln.evaluation < n_evaluations)
+      walks_frozen = reached & (ln.evaluation == n_evaluations)
       done = ln.done | walks_frozen | (ended & ~evaluate_next & (ln.trial >= cfg.max_trials))
     last = jax.tree.map(lambda a, b: jnp.where(ended, a, b), sim.metrics, ln.last)
     # Every failure (a non-finite state included) restarts from the standing start, and so does
@@ -311,8 +312,8 @@ def make(cfg: Config):
       restarts = fell if cfg.target == "paper" else fell | evaluate_next
       at = None
       if cfg.frozen_starts:  # static: the next evaluation's start, else the nominal one
-        off = jnp.asarray(starts)[jnp.where(evaluate_next, ln.evaluation, 0)]
-        at = ctl.standing_start(env.geom, env.task._replace(initial_speed=env.task.initial_speed + off))
+        k = jnp.where(evaluate_next, ln.evaluation, 0)
+        at = jax.tree.map(lambda a: a[k], starts)
       sim = rollout.restart(env.model, sim, restarts, at)
       if command is not None:
         command = speed.restart(command, restarts)
@@ -326,6 +327,14 @@ def make(cfg: Config):
   return init, step
 
 
+def evaluation_starts(cfg: Config, env: rollout.Env):
+  """(qpos, qvel) of the evaluation trials' standing starts, stacked in order (the nominal one
+  first, then one per frozen_starts offset): constant over a run, so a chunk computes them once."""
+  offsets = jnp.asarray((0.0, *cfg.frozen_starts), jnp.float32)
+  return jax.vmap(lambda off: ctl.standing_start(
+      env.geom, env.task._replace(initial_speed=env.task.initial_speed + off)))(offsets)
+
+
 @functools.lru_cache(maxsize=8)  # one compile per (config, chunk) in a process
 def batch_fns(cfg: Config, chunk_steps: int, donate: bool = True):
   """Jitted (init, advance) over a batch: init(env, keys) → learners; advance(env, learners)
@@ -333,7 +342,8 @@ def batch_fns(cfg: Config, chunk_steps: int, donate: bool = True):
   init, step = make(cfg)
 
   def run_chunk(env, ln):
-    return jax.lax.scan(lambda l, _: (step(env, l), None), ln, None, length=chunk_steps)[0]
+    starts = evaluation_starts(cfg, env) if cfg.frozen_starts else None
+    return jax.lax.scan(lambda l, _: (step(env, l, starts), None), ln, None, length=chunk_steps)[0]
 
   def v_init(env, keys):
     return jax.vmap(init, in_axes=(rollout.env_axes(env), 0))(env, keys)
