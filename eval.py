@@ -167,6 +167,7 @@ def main_checkpoint(args):
     for v in variants:
       robots.get_robot(v.get("robot", "spring_flamingo"), v.get("mass_scale", 1.0), v.get("length_scale", 1.0))
     saved = replay.load(args.checkpoint, args.step)
+    replay.check_uncommanded(saved.cfg)
     learners = replay.parse_learners("all" if args.learners is None else args.learners, len(saved.who))
     insts = replay.instances(saved, learners, variants)
     args.plot_instance = args.plot_instance or 0
@@ -218,7 +219,7 @@ def main_speed(args):
       raise ValueError("--speed-schedule needs --checkpoint (the learners that walk it)")
     if args.grid or any(getattr(args, n) is not None for n in EVAL_SWEPT):
       raise ValueError("--speed-schedule walks the checkpoints' own task and robot; drop --grid and the swept options")
-    if args.compare and args.learners != "all":
+    if args.compare and args.learners not in (None, "all"):
       raise ValueError("--learners picks learners of one run; with --compare every run's learners walk")
     if args.settle_strides < 0:
       raise ValueError(f"--settle-strides must be >= 0, got {args.settle_strides}")
@@ -232,7 +233,7 @@ def main_speed(args):
       raise ValueError(f"--duration must be positive, got {duration}")
     out = cli.prepare_out(args.out, ["tracking.json"], args.overwrite)
     saved = [replay.load(d, args.step if d == args.checkpoint else None) for d in runs]
-    learners = replay.parse_learners(args.learners, len(saved[0].who))
+    learners = replay.parse_learners(args.learners or "all", len(saved[0].who))
   except (ValueError, checkpoint.CheckpointError) as e:
     sys.exit(f"eval.py: error: {e}")
   lengths = {n: seconds[n] if args.duration is None else duration for n in pairs}

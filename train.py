@@ -77,6 +77,8 @@ def parser(suppress: bool = False):
                   help="CMAC tile width along the action, in actions; a list (e.g. 6,21) cycles over the tilings")
   ap.add_argument("--alpha", type=float, default=None, help="CMAC step size")
   ap.add_argument("--epsilon", type=float, default=None, help="ε-greedy exploration (0: greedy)")
+  ap.add_argument("--initial-q", type=float, default=None,
+                  help="Q of untried actions, in [R_f, 0] (default 0, optimistic: every untried action is tried)")
   ap.add_argument("--offsets", default=None,
                   help="CMAC tiling offsets the seed draws: random (each tiling its own) or lattice "
                        "(Albus's regular displacements, the whole lattice shifted)")
@@ -192,6 +194,7 @@ def resolve(args):
                      max_trials=base.max_trials if opt["max_trials"] is None else opt["max_trials"],
                      alpha=base.alpha if opt["alpha"] is None else opt["alpha"],
                      epsilon=base.epsilon if opt["epsilon"] is None else opt["epsilon"],
+                     initial_q=base.initial_q if opt["initial_q"] is None else opt["initial_q"],
                      offsets=opt["offsets"] or base.offsets,
                      timestep=base.timestep if opt["timestep"] is None else opt["timestep"],
                      target=opt.get("target") or base.target,
@@ -308,7 +311,7 @@ def main(argv=None):
   t = time.perf_counter()
   if args.frozen_walk == "on":
     print(f"walking every final greedy policy {cfg.target_s:g} s with learning off ...", flush=True)
-  frozen = replay.frozen(cfg, who, ln.agent, args.devices) if args.frozen_walk == "on" else None
+  frozen = replay.frozen(cfg, who, ln.agent, args.devices, ln.command) if args.frozen_walk == "on" else None
   info["frozen_walk_wall_s"] = time.perf_counter() - t
   records = experiment.summary(cfg, who, ln, info["dt"], frozen)
   if jax.process_count() > 1:  # each process's share: the learners on its devices

@@ -1,8 +1,8 @@
 """Q-learning on a CMAC (paper Fig. 3), for any task with a box of continuous inputs and a
 discrete action set; it knows nothing of bipeds.
 
-Greedy with ties to the first action (optionally ε-greedy); weights start at 0, which is
-optimistic since rewards are ≤ 0. For a non-failure transition the TD target is
+Greedy with ties to the first action (optionally ε-greedy); weights start at 0 (or at a given
+initial Q), which is optimistic since rewards are ≤ 0. For a non-failure transition the TD target is
 r + γ max_u′ Q(x′, u′); on failure it is R_f.
 """
 
@@ -41,11 +41,12 @@ def optimizer(spec: cmac.Spec, alpha) -> optax.GradientTransformation:
 OFFSETS = {"random": cmac.random_offsets, "lattice": cmac.lattice_offsets}
 
 
-def init(spec: cmac.Spec, key, alpha, offsets: str = "lattice") -> AgentState:
-  """Zero weights; tiling offsets drawn from `key` (the seed's variation) by `OFFSETS[offsets]`."""
+def init(spec: cmac.Spec, key, alpha, offsets: str = "lattice", initial_q: float = 0.0) -> AgentState:
+  """Weights that sum to `initial_q` for every (x, a); tiling offsets drawn from `key` (the
+  seed's variation) by `OFFSETS[offsets]`."""
   offsets = OFFSETS[offsets](key, spec)
   opt_state = optimizer(spec, alpha).init(jnp.zeros(spec.n_tilings))
-  return AgentState(jnp.zeros(spec.size, jnp.float32), opt_state, offsets)
+  return AgentState(jnp.full(spec.size, initial_q / spec.n_tilings, jnp.float32), opt_state, offsets)
 
 
 def q(spec: cmac.Spec, state: AgentState, x) -> jax.Array:

@@ -257,6 +257,8 @@ class Preset:
   tilings: int | None = None
   tile_widths: tuple[float, ...] | None = None
   action_tile: int | tuple[int, ...] | None = None  # a tuple cycles over the tilings
+  speed_step: str | None = None
+  initial_q: float | None = None
 
   def options(self) -> dict:
     """The options set, as config.json records them (a tuple as its command-line list a,b,c)."""
@@ -292,10 +294,18 @@ PRESETS = {
     # layouts and step sizes tried on seeds 0-7 (results/explorations/s3_reward_exploration.json).
     "s3_m2": Preset("s3", 64, 100, robot="m2", step_length="0.25", **FINE_CMAC, action_tile=9),
     # S3 following a desired speed drawn from 0.5-0.9 m/s every 4 strides, ẋ_d one more input
-    # (speed.py), the fine layout with ẋ_d tiles 0.4 m/s wide: on seeds 0-15, 8 of 16 reached
-    # 100 s by ~100 trials each against 2 of 16 with 0.1 m/s (results/explorations/s3_speed_exploration.json).
+    # (speed.py), the fine layout with ẋ_d tiles 0.4 m/s wide (8 of 16 reached 100 s by ~100
+    # trials each against 2 of 16 with 0.1 m/s), the step length scaled with ẋ_d (the swing
+    # time that walks then changes little with the command: 16 of 16, median 64 trials) and
+    # untried actions at Q −0.2, so that a tried swing time within ~0.4 m/s of the command is
+    # kept rather than every untried one tried (16 of 16, median 34.5); seeds 0-15
+    # (results/explorations/s3_speed_exploration.json).
     "s3_speed": Preset("s3_speed", 64, 200, robot="m2", step_length="0.25", tile_widths=(0.25, 0.05, 1.0, 0.4),
-                       tilings=32, action_tile=9),
+                       tilings=32, action_tile=9, speed_step="scaled", initial_q=-0.2),
+    # Spring Flamingo keeps Table IV's constant step length and optimistic start: with M2's two
+    # changes, 6 of 64 learners (seeds 50000-50063) had used up their 200 trials by 760 s
+    # simulated, against 8 by 1560 s without (results/speed_following). S3 itself barely walks
+    # this robot (at a constant 0.7 m/s, 0 of 16 learners reached 100 s within 100 trials).
     "s3_speed_sf": Preset("s3_speed", 64, 200, robot="spring_flamingo", step_length="0.3",
                           tile_widths=(0.25, 0.05, 1.0, 0.4), tilings=32, action_tile=9),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.

@@ -97,6 +97,10 @@ class Config:
   # walks off the one float32 trajectory it was learned on (results/frozen_replay).
   frozen_starts: tuple[float, ...] = ()
   command: speed.Drawn = speed.Drawn()  # the training schedule of a commanded implementation
+  # Q of every untried (state, action), in [R_f, 0]. 0 (the paper's) is optimistic: an untried
+  # action looks better than any tried one, so a greedy learner tries every action tile in each
+  # new region of its inputs, failing often where the command keeps moving it to new regions.
+  initial_q: float = 0.0
 
   @staticmethod
   def from_dict(d: dict) -> "Config":
@@ -142,6 +146,8 @@ class Config:
       raise ValueError("frozen_starts: further evaluation starts need the target 'frozen'")
     if not all(np.isfinite(v) and 0 < abs(v) <= 0.2 for v in self.frozen_starts):
       raise ValueError(f"frozen_starts: initial-speed offsets must be non-zero, within ±0.2 m/s, got {self.frozen_starts}")
+    if not (np.isfinite(self.initial_q) and self.impl.r_fail <= self.initial_q <= 0):
+      raise ValueError(f"initial_q must lie in [R_f, 0] = [{self.impl.r_fail}, 0], got {self.initial_q}")
     if self.offsets not in agent.OFFSETS:
       raise ValueError(f"offsets: unknown {self.offsets!r}; known: {', '.join(agent.OFFSETS)}")
     impl = self.impl
@@ -245,7 +251,7 @@ def make(cfg: Config):
     sim = rollout.init(env)
     nan = jnp.float32(jnp.nan)
     none = Pending(jnp.zeros(len(spec.low), jnp.float32), jnp.int32(0), jnp.bool_(False))
-    return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.offsets), key=key,
+    return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.offsets, cfg.initial_q), key=key,
                    pending=none, waiting=none, trial=jnp.int32(1),
                    done=jnp.bool_(False), trials_to_target=jnp.int32(0), evaluation=jnp.int32(0),
                    trials_to_frozen=jnp.int32(0),

@@ -4,7 +4,8 @@ A checkpoint's fingerprint rebuilds the run's config and learners; the CMAC of e
 learner then drives `rollout.simulate` greedily (ε = 0, ties to the first action) for every
 variant, all in one batch: evaluation instance = (learner, variant); or the same controller
 and CMAC in float64 on C MuJoCo (`reference.walk_batch`). `frozen` walks the final policies of
-a finished run's learners, learning off.
+a finished run's learners, learning off. Learners of a commanded speed (`s3_speed`) walk only
+under a schedule of ẋ_d: `frozen` draws them their training schedule, `tracking` lists them.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import agent, checkpoint, experiment, learn, reference, results, rollout, sharding, sweep, walk
+from mjxbiped import agent, checkpoint, experiment, learn, reference, results, rollout, sharding, speed, sweep, walk
 
 GRID_NAMES = ("mass_scale", "length_scale")
 GRID_RANGE = (0.5, 2.0)  # scale factors a robustness grid may take (models stay physical)
@@ -91,11 +92,20 @@ def instances(saved: Saved, learners: Sequence[int], variants: Sequence[dict]) -
 
 
 def greedy(cfg: learn.Config, dtype=jnp.float32):
-  """policy(agent state, stride obs) → action value of `dtype`, greedy (ε = 0, ties to the first)."""
+  """policy(agent state, stride obs[, ẋ_d]) → action value of `dtype`, greedy (ε = 0, ties to
+  the first); ẋ_d is an input only where the implementation is commanded."""
   spec = cfg.spec()
-  # The action table is made where the policy is traced (float64 only exists under x64 mode).
-  return lambda state, obs: jnp.asarray(cfg.impl.actions, dtype)[
-      jnp.argmax(agent.q(spec, state, learn.stride_state(obs)))]
+  def policy(state, obs, v=None):
+    # The action table is made where the policy is traced (float64 only exists under x64 mode).
+    x = learn.stride_state(obs, v if cfg.impl.commanded else None)
+    return jnp.asarray(cfg.impl.actions, dtype)[jnp.argmax(agent.q(spec, state, x))]
+  return policy
+
+
+def check_uncommanded(cfg: learn.Config):
+  if cfg.impl.commanded:
+    raise ValueError(f"{cfg.implementation} learners walk to a commanded speed: replay them under a schedule "
+                     "(eval.py --speed-schedule)")
 
 
 def walk_mjx(cfg: learn.Config, agents: agent.AgentState, insts: Sequence[walk.Instance], duration: float,
@@ -103,6 +113,7 @@ def walk_mjx(cfg: learn.Config, agents: agent.AgentState, insts: Sequence[walk.I
   """Instance i walks from its standing start under agent i's greedy policy on MJX, learning
   off, at `timestep` (default the run's), split over `mesh` (default one device). Returns
   (metrics as rollout.summarize's, Record series or None, seconds simulated)."""
+  check_uncommanded(cfg)
   env, dt = walk.build_batch(insts, cfg.timestep if timestep is None else timestep, cfg.impl.bounds)
   n_steps = int(round(duration / dt))
   args = (env, jax.tree.map(jnp.asarray, agents))
@@ -113,14 +124,25 @@ def walk_mjx(cfg: learn.Config, agents: agent.AgentState, insts: Sequence[walk.I
   return rollout.summarize(sharding.gather(sim.metrics), dt), (sharding.gather(rec) if every else None), n_steps * dt
 
 
-def frozen(cfg: learn.Config, who: experiment.Learners, agents: agent.AgentState, devices: int | None = None):
+def frozen(cfg: learn.Config, who: experiment.Learners, agents: agent.AgentState, devices: int | None = None,
+           commands: speed.Command | None = None):
   """Every learner's final greedy policy walked for `cfg.target_s` from the standing start,
-  learning off, on the run's devices: (seconds walked, walked the whole target) per learner."""
+  learning off, on the run's devices: (seconds walked, walked the whole target) per learner. A
+  commanded implementation walks under each learner's `commands` (its training schedule, drawn
+  as for its first trial)."""
   mesh = sharding.mesh(devices)
   n = sharding.padded_size(len(who), mesh)
   rows = np.minimum(np.arange(n), len(who) - 1)  # padded with copies of the last learner
-  metrics, _, _ = walk_mjx(cfg, jax.tree.map(lambda x: np.asarray(x)[rows], agents), who.padded(n).instances(),
-                           cfg.target_s, mesh=mesh)
+  pick = lambda tree: jax.tree.map(lambda x: np.asarray(x)[rows], tree)
+  if cfg.impl.commanded:
+    env, dt = walk.build_batch(who.padded(n).instances(), cfg.timestep, cfg.impl.bounds)
+    n_steps = int(round(cfg.target_s / dt))
+    cmds = pick(commands)._replace(strides=np.zeros(n, np.int32))
+    fn = speed.simulate(cfg.impl.action, greedy(cfg), n_steps, 1, cfg.command.scale_step)
+    sim, _ = fn(*sharding.put((env, jax.tree.map(jnp.asarray, pick(agents)), jax.tree.map(jnp.asarray, cmds)), mesh))
+    metrics = rollout.summarize(sharding.gather(sim.metrics), dt)
+  else:
+    metrics, _, _ = walk_mjx(cfg, pick(agents), who.padded(n).instances(), cfg.target_s, mesh=mesh)
   return metrics["walked_s"][:len(who)], ~metrics["fell"][:len(who)]
 
 
@@ -137,6 +159,7 @@ def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instanc
   per = len(insts) // len(learners)
   rows = np.repeat(np.asarray(learners), per)
   states = jax.tree.map(lambda x: np.asarray(x)[rows], saved.agents)
+  check_uncommanded(saved.cfg)
   dt = saved.cfg.timestep if timestep is None else timestep
   if engine == "mjx":
     metrics, rec, seconds = walk_mjx(saved.cfg, states, insts, duration, record_every, dt)

@@ -16,21 +16,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import agent, checkpoint, cli, learn, plots, policies, replay, results, speed, walk
+from mjxbiped import checkpoint, cli, learn, plots, policies, replay, results, speed, walk
 from mjxbiped import controller as ctl
 
 STRIDE_FIELDS = ("policy", "learner", "seed", "schedule", "stride", "time", "commanded", "vpcom", "mean_speed", "settled")
 MIN_STRIDE_S = 0.2  # no stride is shorter than the shortest swing time of Tables III-IV
-
-
-def greedy(cfg: learn.Config):
-  """policy(agent state, stride obs, ẋ_d) → action value, greedy (ε = 0, ties to the first);
-  ẋ_d is an input only where the implementation is commanded."""
-  spec, actions = cfg.spec(), jnp.asarray(cfg.impl.actions, jnp.float32)
-  def policy(state, obs, v):
-    x = learn.stride_state(obs, v if cfg.impl.commanded else None)
-    return actions[jnp.argmax(agent.q(spec, state, x))]
-  return policy
 
 
 def _commands(schedules, rows):
@@ -49,7 +39,7 @@ def run_learners(saved: replay.Saved, learners: Sequence[int], schedules: Sequen
   states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
   cmds = _commands(schedules, np.tile(np.arange(len(schedules)), len(learners)))
   n_steps = int(round(duration / dt))
-  fn = speed.simulate(cfg.impl.action, greedy(cfg), n_steps, int(duration / MIN_STRIDE_S) + 2,
+  fn = speed.simulate(cfg.impl.action, replay.greedy(cfg), n_steps, int(duration / MIN_STRIDE_S) + 2,
                       cfg.impl.commanded and cfg.command.scale_step)
   sim, log = fn(env, states, cmds)
   return _metrics(sim, dt), jax.device_get(log)

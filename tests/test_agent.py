@@ -207,6 +207,21 @@ def test_init():
   np.testing.assert_array_equal(np.asarray(r.offsets), np.asarray(cmac.random_offsets(jax.random.key(10), LAYOUT)))
 
 
+def test_initial_q():
+  # Every (x, a) starts at the given Q, and a tried action that did better is then the greedy
+  # one (with 0 the untried ones would be: test_greedy_after_lowering_the_first_actions).
+  spec = cmac.make_spec(LAYOUT.low, LAYOUT.high, LAYOUT.width, 21, 1, 16)
+  state = agent.init(spec, jax.random.key(12), 1.0, initial_q=-0.2)
+  np.testing.assert_allclose(np.asarray(q_fn(spec, state.weights, state.offsets, X)), -0.2, atol=1e-6)
+  np.testing.assert_allclose(np.asarray(q_fn(spec, state.weights, state.offsets, X_NEXT)), -0.2, atol=1e-6)
+  state, _ = learn_fn(spec, state, hyper(alpha=1.0), X, 5, jnp.float32(-0.05), True)
+  state, _ = learn_fn(spec, state, hyper(alpha=1.0), X, 6, jnp.float32(-1.0), True)
+  qs = np.asarray(q_fn(spec, state.weights, state.offsets, X))
+  np.testing.assert_allclose(qs[[5, 6]], [-0.05, -1.0], atol=1e-6)
+  np.testing.assert_allclose(np.delete(qs, [5, 6]), -0.2, atol=1e-6)
+  assert np.all(np.asarray(act_fn(spec, state, X, jnp.float32(0.0), KEYS[:50])) == 5)
+
+
 def test_init_under_vmap_over_seeds():
   keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(jnp.arange(3))
   states = jax.vmap(lambda k: agent.init(LAYOUT, k, 1.0))(keys)

@@ -4,6 +4,7 @@ parser and bad input refused before anything compiles, and a saved learner's rep
 schedule equal to the training loop's greedy walk with learning off."""
 
 import dataclasses
+import json
 import re
 
 import jax
@@ -127,7 +128,8 @@ def _constant_action_weights(spec, offsets, a):
 def saved_run(tmp_path_factory):
   """A checkpoint of two s3_speed learners whose CMACs pick T_s 0.26 s everywhere (learner 0)
   or the first action (learner 1); learner 0 walks 1.75 s, long enough for three commands."""
-  cfg = train.resolve(train.parse_args(["--preset", "s3_speed", "--num-seeds", "2", "--max-trials", "1"]))[0]
+  cfg = train.resolve(train.parse_args(["--preset", "s3_speed", "--num-seeds", "2", "--max-trials", "1",
+                                        "--speed-step", "constant"]))[0]  # the scripted walk below is at 0.25 m
   who = experiment.Learners.grid([walk.Instance(robot="m2", step_length=0.25)], 2)
   _, ln, _ = experiment.setup(cfg, who)
   spec = cfg.spec()
@@ -198,6 +200,50 @@ def test_eval_refuses_bad_schedules_before_compiling(saved_run, tmp_path, monkey
     eval_cli.main(["--checkpoint", str(ckpt.directory), "--speed-schedule", schedule, "--out", str(tmp_path / "o")])
   assert re.search(needle, str(e.value)) and str(e.value).startswith("eval.py: error:"), e.value
   assert not (tmp_path / "o").exists()
+
+
+def test_frozen_walk_is_the_first_trials_schedule_walked_greedily(saved_run):
+  """A commanded run's closing frozen walk (replay.frozen) walks each learner under the schedule
+  its first trial drew: as tracking walks that schedule listed stride by stride."""
+  cfg, who, ckpt = saved_run
+  saved = replay.load(ckpt.directory)
+  _, ln, dt = experiment.setup(cfg, who)
+  every_stride = speed.drawn(dataclasses.replace(cfg.command, every=1))  # so that 1.75 s see several commands
+  cmds = jax.device_get(ln.command._replace(schedule=jax.tree.map(lambda c: jnp.stack([c, c]), every_stride)))
+  walked, walks = replay.frozen(cfg, who, saved.agents, commands=cmds)
+  assert not walks.any() and walked[0] > 1.0  # learner 0 walks 1.75 s
+  seconds = float(walked[0]) + 0.5
+  env, _ = walk.build_batch(who.instances(), cfg.timestep, cfg.impl.bounds)
+  _, log = speed.simulate(cfg.impl.action, replay.greedy(cfg), int(round(seconds / dt)), 64, cfg.command.scale_step)(
+      env, jax.tree.map(jnp.asarray, saved.agents), jax.tree.map(jnp.asarray, cmds))
+  s = speed.strides(jax.tree.map(lambda x: np.asarray(x[0]), log))
+  assert len(set(s["commanded"].tolist())) >= 2  # the drawn command changed on the way
+  pairs = [(float(t), float(v)) for t, v in zip(s["time"], s["commanded"])]
+  pairs = [p for i, p in enumerate(pairs) if i == 0 or p[1] != pairs[i - 1][1]]
+  pairs[0] = (0.0, pairs[0][1])
+  metrics, _ = tracking.run_learners(saved, [0], [speed.listed(pairs)], seconds)
+  np.testing.assert_allclose(metrics[0]["walked_s"], walked[0], atol=1e-6)
+
+
+def test_uncommanded_replay_of_a_commanded_run_is_refused(saved_run, tmp_path, monkeypatch):
+  _, _, ckpt = saved_run
+  monkeypatch.setattr(replay, "walk_mjx", lambda *a, **k: pytest.fail("compiled before refusing"))
+  with pytest.raises(SystemExit, match="--speed-schedule"):
+    eval_cli.main(["--checkpoint", str(ckpt.directory), "--duration", "1", "--out", str(tmp_path / "o")])
+  assert not (tmp_path / "o").exists()
+
+
+def test_eval_tracks_every_learner_by_default(saved_run, tmp_path):
+  _, _, ckpt = saved_run
+  out = tmp_path / "o"
+  eval_cli.main(["--checkpoint", str(ckpt.directory), "--speed-schedule", "0:0.6,1:0.8", "--duration", "2",
+                 "--compare", str(ckpt.directory), "--out", str(out)])
+  walkers = json.loads((out / "tracking.json").read_text())["walkers"]
+  n = len(replay.load(str(ckpt.directory)).who)
+  assert len(walkers) == 2 * n + 1  # the run, the run compared, the heuristic
+  with pytest.raises(SystemExit, match="--learners picks"):
+    eval_cli.main(["--checkpoint", str(ckpt.directory), "--speed-schedule", "0:0.6", "--learners", "0",
+                   "--compare", str(ckpt.directory), "--out", str(tmp_path / "p")])
 
 
 def test_old_configs_load_with_the_default_schedule():
