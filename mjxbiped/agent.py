@@ -1,8 +1,8 @@
 """Q-learning on a CMAC (paper Fig. 3), for any task with a box of continuous inputs and a
 discrete action set; it knows nothing of bipeds.
 
-Greedy with ties to the first action (optionally ε-greedy); weights start at 0 (or at a given
-initial Q), which is optimistic since rewards are ≤ 0. For a non-failure transition the TD target is
+Greedy with ties to the first action (optionally ε-greedy); every Q starts at 0, optimistic
+since rewards are ≤ 0, or at a given initial Q. For a non-failure transition the TD target is
 r + γ max_u′ Q(x′, u′); on failure it is R_f.
 """
 

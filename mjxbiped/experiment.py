@@ -304,8 +304,8 @@ PRESETS = {
                        tilings=32, action_tile=9, speed_step="scaled", initial_q=-0.2),
     # Spring Flamingo keeps Table IV's constant step length and optimistic start: with M2's two
     # changes, 6 of 64 learners (seeds 50000-50063) had used up their 200 trials by 760 s
-    # simulated, against 8 by 1560 s without (results/speed_following). S3 itself barely walks
-    # this robot (at a constant 0.7 m/s, 0 of 16 learners reached 100 s within 100 trials).
+    # simulated, against 8 by 1560 s without (results/speed_following). S3 itself does not walk
+    # this robot at a constant 0.7 m/s (0 of 16 learners, seeds 0-15, within 100 trials).
     "s3_speed_sf": Preset("s3_speed", 64, 200, robot="spring_flamingo", step_length="0.3",
                           tile_widths=(0.25, 0.05, 1.0, 0.4), tilings=32, action_tile=9),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.

@@ -113,7 +113,6 @@ def walk_mjx(cfg: learn.Config, agents: agent.AgentState, insts: Sequence[walk.I
   """Instance i walks from its standing start under agent i's greedy policy on MJX, learning
   off, at `timestep` (default the run's), split over `mesh` (default one device). Returns
   (metrics as rollout.summarize's, Record series or None, seconds simulated)."""
-  check_uncommanded(cfg)
   env, dt = walk.build_batch(insts, cfg.timestep if timestep is None else timestep, cfg.impl.bounds)
   n_steps = int(round(duration / dt))
   args = (env, jax.tree.map(jnp.asarray, agents))
@@ -137,7 +136,7 @@ def frozen(cfg: learn.Config, who: experiment.Learners, agents: agent.AgentState
   if cfg.impl.commanded:
     env, dt = walk.build_batch(who.padded(n).instances(), cfg.timestep, cfg.impl.bounds)
     n_steps = int(round(cfg.target_s / dt))
-    cmds = pick(commands)._replace(strides=np.zeros(n, np.int32))
+    cmds = speed.restart(pick(commands), True)
     fn = speed.simulate(cfg.impl.action, greedy(cfg), n_steps, 1, cfg.command.scale_step)
     sim, _ = fn(*sharding.put((env, jax.tree.map(jnp.asarray, pick(agents)), jax.tree.map(jnp.asarray, cmds)), mesh))
     metrics = rollout.summarize(sharding.gather(sim.metrics), dt)
