@@ -212,16 +212,18 @@ def test_frozen_walk_is_the_first_trials_schedule_walked_greedily(saved_run):
   cmds = jax.device_get(ln.command._replace(schedule=jax.tree.map(lambda c: jnp.stack([c, c]), every_stride)))
   walked, walks = replay.frozen(cfg, who, saved.agents, commands=cmds)
   assert not walks.any() and walked[0] > 1.0  # learner 0 walks 1.75 s
-  seconds = float(walked[0]) + 0.5
+  seconds = 2.0  # past learner 0's fall; the shapes of the tracking walks above, whose programs are cached
+  assert walked[0] < seconds
   env, _ = walk.build_batch(who.instances(), cfg.timestep, cfg.impl.bounds)
-  _, log = speed.simulate(cfg.impl.action, replay.greedy(cfg), int(round(seconds / dt)), 64, cfg.command.scale_step)(
+  _, log = speed.simulate(cfg.impl.action, replay.greedy(cfg), int(round(seconds / dt)),
+                          int(seconds / tracking.MIN_STRIDE_S) + 2, cfg.command.scale_step)(
       env, jax.tree.map(jnp.asarray, saved.agents), jax.tree.map(jnp.asarray, cmds))
   s = speed.strides(jax.tree.map(lambda x: np.asarray(x[0]), log))
   assert len(set(s["commanded"].tolist())) >= 2  # the drawn command changed on the way
   pairs = [(float(t), float(v)) for t, v in zip(s["time"], s["commanded"])]
   pairs = [p for i, p in enumerate(pairs) if i == 0 or p[1] != pairs[i - 1][1]]
   pairs[0] = (0.0, pairs[0][1])
-  metrics, _ = tracking.run_learners(saved, [0], [speed.listed(pairs)], seconds)
+  metrics, _ = tracking.run_learners(saved, [0, 1], [speed.listed(pairs)], seconds)
   np.testing.assert_allclose(metrics[0]["walked_s"], walked[0], atol=1e-6)
 
 
