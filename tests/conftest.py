@@ -1,4 +1,4 @@
-"""Test-session settings: one persistent XLA compilation cache per session, in the environment
+"""Settings of a test run: one persistent XLA compilation cache per run, in the environment
 so that the tests' subprocesses share it, and programs identical in HLO but traced from
 different closures (replays, tracking, evaluation) compile once."""
 import os

@@ -261,9 +261,9 @@ def train_cmd(out, *extra):
 
 
 def test_kill_and_resume_gives_the_same_summary(tmp_path):
-  # The three processes share JAX's persistent compilation cache: each compiles once, not thrice.
-  env = {**os.environ, "JAX_PLATFORMS": "cpu", "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "jax_cache"),
-         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"}
+  # The three processes share the test run's persistent compilation cache (conftest.py): the
+  # program compiles once, not thrice.
+  env = {**os.environ, "JAX_PLATFORMS": "cpu"}
   subprocess.run(train_cmd(tmp_path / "full"), check=True, env=env, capture_output=True, cwd=REPO)
   full = json.loads((tmp_path / "full" / "summary.json").read_text())
   p = subprocess.Popen(train_cmd(tmp_path / "cut"), env=env, cwd=REPO, stdout=subprocess.DEVNULL,
