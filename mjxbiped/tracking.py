@@ -23,6 +23,11 @@ STRIDE_FIELDS = ("policy", "learner", "seed", "schedule", "stride", "time", "com
 MIN_STRIDE_S = 0.2  # no stride is shorter than the shortest swing time of Tables III-IV
 
 
+def max_strides(duration: float) -> int:
+  """Strides a StrideLog holds for a walk of `duration` s: more than can begin in it."""
+  return int(duration / MIN_STRIDE_S) + 2
+
+
 def _commands(schedules, rows):
   batch = [speed.command(schedules[r], jax.random.key(0)) for r in rows]  # listed: the key is unused
   return jax.tree.map(lambda *xs: jnp.stack(xs), *batch)
@@ -39,7 +44,7 @@ def run_learners(saved: replay.Saved, learners: Sequence[int], schedules: Sequen
   states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
   cmds = _commands(schedules, np.tile(np.arange(len(schedules)), len(learners)))
   n_steps = int(round(duration / dt))
-  fn = speed.simulate(cfg.impl.action, replay.greedy(cfg), n_steps, int(duration / MIN_STRIDE_S) + 2,
+  fn = speed.simulate(cfg.impl.action, replay.greedy(cfg), n_steps, max_strides(duration),
                       cfg.impl.commanded and cfg.command.scale_step)
   sim, log = fn(env, states, cmds)
   return _metrics(sim, dt), jax.device_get(log)
@@ -50,7 +55,7 @@ def run_heuristic(inst: walk.Instance, schedules: Sequence[speed.Schedule], dura
   (env, pp), dt = walk.heuristic_inputs([inst] * len(schedules), timestep)
   policy = lambda p, obs, v: policies.lip_foot_placement(p._replace(desired_speed=v), obs)
   n_steps = int(round(duration / dt))
-  fn = speed.simulate(ctl.FOOT_X, policy, n_steps, int(duration / MIN_STRIDE_S) + 2)
+  fn = speed.simulate(ctl.FOOT_X, policy, n_steps, max_strides(duration))
   sim, log = fn(env, pp, _commands(schedules, range(len(schedules))))
   return _metrics(sim, dt), jax.device_get(log)
 

@@ -216,7 +216,7 @@ def test_frozen_walk_is_the_first_trials_schedule_walked_greedily(saved_run):
   assert walked[0] < seconds
   env, _ = walk.build_batch(who.instances(), cfg.timestep, cfg.impl.bounds)
   _, log = speed.simulate(cfg.impl.action, replay.greedy(cfg), int(round(seconds / dt)),
-                          int(seconds / tracking.MIN_STRIDE_S) + 2, cfg.command.scale_step)(
+                          tracking.max_strides(seconds), cfg.command.scale_step)(
       env, jax.tree.map(jnp.asarray, saved.agents), jax.tree.map(jnp.asarray, cmds))
   s = speed.strides(jax.tree.map(lambda x: np.asarray(x[0]), log))
   assert len(set(s["commanded"].tolist())) >= 2  # the drawn command changed on the way
