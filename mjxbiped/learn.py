@@ -268,7 +268,7 @@ def make(cfg: Config):
       ev_now = ctl.events(env.geom, env.gains, env.task, ln.sim.gait, d.qpos, d.qvel)
     command = ln.command
     if impl.commanded:  # a stride starting now takes its ẋ_d, for the policy and the controller
-      command = speed.advance(command, ev_now.stride_start, d.time, ln.trial)
+      command = speed.advance(command, ev_now.stride_start, d.time, ln.trial, ln.evaluation)
       env = env._replace(task=speed.task_at(env.task, command.speed, cfg.command.scale_step))
     x_new = stride_state(ev_now.obs, None if command is None else command.speed)
     with jax.named_scope("learner"):

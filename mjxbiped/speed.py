@@ -4,7 +4,8 @@ The myopic agent of eq. 7 judges each swing by the desired speed of its own stri
 the desired velocity ... to be varied for each step". A schedule fixes ẋ_d at each stride's start:
 
 - drawn: every `every` strides a new value, uniform in [low, high], from the walker's key, the
-  trial's number and the change's number (seeds differ, a seed repeats, every trial is fresh);
+  trial's number (and an evaluation trial's) and the change's number (seeds differ, a seed
+  repeats, every trial is fresh);
 - listed: `time:speed` pairs; ẋ_d is the speed of the last pair at or before the stride's start
   (time from the trial's start).
 
@@ -82,12 +83,16 @@ def command(schedule: Schedule, key) -> Command:
   return Command(schedule, jax.random.key_data(key), jnp.float32(0.0), jnp.int32(0))
 
 
-def advance(cmd: Command, stride_start, time, trial) -> Command:
+def advance(cmd: Command, stride_start, time, trial, evaluation=0) -> Command:
   """The command after this physics step: a stride starting at `time` (s into trial `trial`)
-  takes the schedule's speed."""
+  takes the schedule's speed. An evaluation trial (`evaluation` k > 0, learn's target
+  "frozen") draws a schedule of its own, so a policy is judged on commands it did not learn on."""
   s = cmd.schedule
   change = cmd.strides // jnp.maximum(s.every, 1)
-  key = jax.random.fold_in(jax.random.fold_in(jax.random.wrap_key_data(cmd.key), trial), change)
+  key = jax.random.fold_in(jax.random.wrap_key_data(cmd.key), trial)
+  key = jax.random.wrap_key_data(jnp.where(evaluation > 0, jax.random.key_data(jax.random.fold_in(key, evaluation)),
+                                           jax.random.key_data(key)))  # k = 0: the trial's own draws
+  key = jax.random.fold_in(key, change)
   drawn_v = jax.random.uniform(key, (), jnp.float32, s.low, s.high)
   listed_v = s.speeds[jnp.maximum(jnp.searchsorted(s.times, time, side="right") - 1, 0)]
   v = jnp.where(s.every > 0, drawn_v, listed_v)

@@ -57,12 +57,12 @@ def test_reward_uses_the_strides_own_desired_speed():
   assert _credit(S3, script, v) == [(2, 0, -0.025), (5, 1, -0.15), (6, 2, -0.05)]
 
 
-def _drawn_sequence(seed, trial, d=speed.Drawn(0.5, 0.9, 3), n=12):
+def _drawn_sequence(seed, trial, d=speed.Drawn(0.5, 0.9, 3), n=12, evaluation=0):
   key = jax.random.fold_in(jax.random.key(0), seed)  # as experiment.setup keys a seed
   cmd = speed.command(speed.drawn(d), key)
 
   def stride(c, _):
-    c = speed.advance(c, jnp.bool_(True), jnp.float32(0.0), trial)
+    c = speed.advance(c, jnp.bool_(True), jnp.float32(0.0), trial, evaluation)
     return c, c.speed
   return np.asarray(jax.jit(lambda c: jax.lax.scan(stride, c, None, length=n)[1])(cmd))
 
@@ -74,6 +74,17 @@ def test_drawn_schedule_repeats_per_seed_and_differs_across_seeds_and_trials():
   levels = a.reshape(4, 3)  # piecewise constant, a new value every 3 strides
   assert np.all(levels == levels[:, :1]) and len(set(levels[:, 0])) == 4
   assert np.all((a >= 0.5) & (a <= 0.9))
+
+
+def test_evaluation_trials_draw_schedules_of_their_own():
+  """An evaluation trial (target "frozen") walks neither its learning trial's schedule nor
+  another evaluation's; evaluation 0 is the learning trial itself."""
+  own = _drawn_sequence(0, 1)
+  e1, e2 = _drawn_sequence(0, 1, evaluation=1), _drawn_sequence(0, 1, evaluation=2)
+  assert np.array_equal(own, _drawn_sequence(0, 1, evaluation=0))
+  assert not np.array_equal(e1, own) and not np.array_equal(e2, own) and not np.array_equal(e1, e2)
+  assert not np.array_equal(e1, _drawn_sequence(0, 2)) and np.array_equal(e1, _drawn_sequence(0, 1, evaluation=1))
+  assert np.all((e1 >= 0.5) & (e1 <= 0.9))
 
 
 def test_restart_begins_the_next_trials_schedule():
@@ -166,6 +177,21 @@ def test_replay_under_a_schedule_is_the_training_loops_greedy_walk(saved_run):
     assert len(s["time"]) == len(starts) - 1  # the last stride ended in the fall
   given = np.asarray(log.commanded[0])[np.asarray(log.alive[0])]  # the strides begun before the fall
   np.testing.assert_allclose(sorted(set(given.tolist())), [0.5, 0.6, 0.9], rtol=1e-6)
+
+
+def test_learners_evaluation_trial_walks_a_schedule_of_its_own(saved_run):
+  """learn.step hands the evaluation trial's number to the schedule: one learner twice, in its
+  learning trial and in its first evaluation trial, starts its first stride at different ẋ_d,
+  each the draw of its own trial."""
+  cfg, who, _ = saved_run
+  env, ln, _ = experiment.setup(cfg, who)
+  twice = jax.tree.map(lambda x: jnp.stack([x[0], x[0]]), ln)._replace(evaluation=jnp.asarray([0, 1], jnp.int32))
+  _, advance = learn.batch_fns.__wrapped__(cfg, 5, donate=False)
+  got = np.asarray(jax.device_get(advance(env, twice)).command.speed)
+  first = lambda k: float(speed.advance(jax.tree.map(lambda x: x[0], ln.command), jnp.bool_(True), jnp.float32(0.0), 1,
+                                        k).speed)
+  np.testing.assert_array_equal(got, [first(0), first(1)])
+  assert got[0] != got[1]
 
 
 def test_settled_strides_and_rms():
