@@ -55,12 +55,13 @@ def parse_args(argv=None):
   ap.add_argument("--speed-schedule", nargs="+", default=None, metavar="SCHEDULE",
                   help="with --checkpoint: walk under each schedule of the desired speed: T:V,T:V,... "
                        f"(s, m/s), a file of such pairs, or one of {', '.join(speed.NAMED)}")
-  ap.add_argument("--compare", nargs="+", default=[], metavar="CHECKPOINT",
+  ap.add_argument("--compare", nargs="+", default=None, metavar="CHECKPOINT",
                   help="with --speed-schedule: other runs' checkpoints walking the same schedules")
-  ap.add_argument("--settle-strides", type=int, default=speed.SETTLE_STRIDES,
-                  help="with --speed-schedule: strides after each change left out of the RMS error")
-  ap.add_argument("--engine", choices=["mjx", "c"], default="mjx",
-                  help="mjx: one batched call; c: C MuJoCo (reference): the heuristic one instance after "
+  ap.add_argument("--settle-strides", type=int, default=None,
+                  help="with --speed-schedule: strides after each change left out of the RMS error "
+                       f"(default {speed.SETTLE_STRIDES})")
+  ap.add_argument("--engine", choices=["mjx", "c"], default=None,
+                  help="mjx (default): one batched call; c: C MuJoCo (reference): the heuristic one instance after "
                        "another, saved learners side by side with controller and CMAC in float64")
   ap.add_argument("--timestep", type=float, default=None,
                   help="physics time step in s (default: the scene's 0.002, or with --checkpoint the run's)")
@@ -221,9 +222,10 @@ def main_speed(args):
       raise ValueError("--speed-schedule walks the checkpoints' own task and robot; drop --grid and the swept options")
     if args.compare and args.learners not in (None, "all"):
       raise ValueError("--learners picks learners of one run; with --compare every run's learners walk")
+    args.settle_strides = speed.SETTLE_STRIDES if args.settle_strides is None else args.settle_strides
     if args.settle_strides < 0:
       raise ValueError(f"--settle-strides must be >= 0, got {args.settle_strides}")
-    runs = [args.checkpoint, *args.compare]
+    runs = [args.checkpoint, *(args.compare or [])]
     bounds = [tracking.saved_bounds(d, args.step if d == args.checkpoint else None) for d in runs]
     v_low, v_high = max(b[0] for b in bounds), min(b[1] for b in bounds)
     pairs = {name: speed.parse(name, (v_low, v_high)) for name in dict.fromkeys(args.speed_schedule)}
@@ -240,8 +242,31 @@ def main_speed(args):
   tracking.compare(runs, saved, learners, pairs, lengths, args.settle_strides, out)
 
 
+# Options of one mode only: given in another, they are refused rather than ignored.
+SPEED_ONLY = ("compare", "settle_strides")
+NOT_WITH_SPEED = ("policy", "engine", "timestep", "video", "video_seconds", "plot_instance")
+
+
+def check_mode(args):
+  flag = lambda n: "--" + n.replace("_", "-")
+  if args.speed_schedule:
+    given = [n for n in NOT_WITH_SPEED if getattr(args, n) is not None]
+    if given:
+      raise ValueError(f"{flag(given[0])} does not apply with --speed-schedule: the learners walk the schedules on "
+                       "MJX at their run's time step, drawn in tracking.png")
+  else:
+    given = [n for n in SPEED_ONLY if getattr(args, n) is not None]
+    if given:
+      raise ValueError(f"{flag(given[0])} applies only with --speed-schedule")
+    args.engine = args.engine or "mjx"
+
+
 def main(argv=None):
   args = parse_args(argv)
+  try:
+    check_mode(args)
+  except ValueError as e:
+    sys.exit(f"eval.py: error: {e}")
   if args.speed_schedule:
     return main_speed(args)
   if args.duration is None:
