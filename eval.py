@@ -258,7 +258,6 @@ def check_mode(args):
     given = [n for n in SPEED_ONLY if getattr(args, n) is not None]
     if given:
       raise ValueError(f"{flag(given[0])} applies only with --speed-schedule")
-    args.engine = args.engine or "mjx"
 
 
 def main(argv=None):
@@ -269,6 +268,7 @@ def main(argv=None):
     sys.exit(f"eval.py: error: {e}")
   if args.speed_schedule:
     return main_speed(args)
+  args.engine = args.engine or "mjx"
   if args.duration is None:
     args.duration = 100.0
   if args.checkpoint is not None:
