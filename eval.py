@@ -18,8 +18,8 @@ metrics.csv (one record per instance), a stick diagram and time series of one in
 (a note instead when it fell before its first recorded sample), robustness tables and
 heatmaps for a mass × length grid, and with --video an MP4. A variant that falls never stops
 the batch: its metrics are written like any other's. With --speed-schedule, the learners (and
-those of --compare, and the LIP heuristic) walk each schedule of ẋ_d instead: DIR/strides.csv,
-tracking.json and tracking.png (mjxbiped/tracking.py).
+those of --compare, and the LIP heuristic) walk each schedule of ẋ_d instead, on MJX or C MuJoCo
+(--engine): DIR/strides.csv, tracking.json and tracking.png (mjxbiped/tracking.py).
 """
 
 from __future__ import annotations
@@ -61,8 +61,9 @@ def parse_args(argv=None):
                   help="with --speed-schedule: strides after each change left out of the RMS error "
                        f"(default {speed.SETTLE_STRIDES})")
   ap.add_argument("--engine", choices=["mjx", "c"], default=None,
-                  help="mjx (default): one batched call; c: C MuJoCo (reference): the heuristic one instance after "
-                       "another, saved learners side by side with controller and CMAC in float64")
+                  help="mjx (default): one batched call; c: C MuJoCo (reference): saved learners side by side with "
+                       "controller and CMAC in float64, the heuristic one instance after another (side by side "
+                       "with --speed-schedule)")
   ap.add_argument("--timestep", type=float, default=None,
                   help="physics time step in s (default: the scene's 0.002, or with --checkpoint the run's)")
   ap.add_argument("--out", required=True, help="output directory")
@@ -239,12 +240,12 @@ def main_speed(args):
   except (ValueError, checkpoint.CheckpointError) as e:
     sys.exit(f"eval.py: error: {e}")
   lengths = {n: seconds[n] if args.duration is None else duration for n in pairs}
-  tracking.compare(runs, saved, learners, pairs, lengths, args.settle_strides, out)
+  tracking.compare(runs, saved, learners, pairs, lengths, args.settle_strides, out, args.engine or "mjx")
 
 
 # Options of one mode only: given in another, they are refused rather than ignored.
 SPEED_ONLY = ("compare", "settle_strides")
-NOT_WITH_SPEED = ("policy", "engine", "timestep", "video", "video_seconds", "plot_instance")
+NOT_WITH_SPEED = ("policy", "timestep", "video", "video_seconds", "plot_instance")
 
 
 def check_mode(args):
@@ -252,8 +253,8 @@ def check_mode(args):
   if args.speed_schedule:
     given = [n for n in NOT_WITH_SPEED if getattr(args, n) is not None]
     if given:
-      raise ValueError(f"{flag(given[0])} does not apply with --speed-schedule: the learners walk the schedules on "
-                       "MJX at their run's time step, drawn in tracking.png")
+      raise ValueError(f"{flag(given[0])} does not apply with --speed-schedule: the learners walk the schedules at "
+                       "their run's time step, drawn in tracking.png")
   else:
     given = [n for n in SPEED_ONLY if getattr(args, n) is not None]
     if given:

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from mjxbiped import controller as ctl
-from mjxbiped import policies, robots, rollout
+from mjxbiped import policies, robots, rollout, speed
 from mjxbiped.walk import Instance
 
 
@@ -100,9 +100,12 @@ def _wide(tree):
 
 
 def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, record_every: int = 0,
-               timestep: float | None = None):
+               timestep: float | None = None, commands: speed.Command | None = None, scale_step: bool = False,
+               max_strides: int = 0):
   """Instances walked side by side on C MuJoCo, each from its standing start under
-  `policy(pparams[i], obs)` (as `rollout.simulate`'s, e.g. a learner's greedy CMAC lookup).
+  `policy(pparams[i], obs)` (as `rollout.simulate`'s, e.g. a learner's greedy CMAC lookup), or
+  with `commands` under a schedule of ẋ_d as `speed.simulate` walks it: `policy(pparams[i],
+  obs, ẋ_d)`, each stride at `speed.task_at` its ẋ_d.
 
   The controller, state machine, policy and failure check are the MJX walk's own functions,
   vmapped and jitted under JAX's x64 mode, so they compute in float64 on each instance's
@@ -115,9 +118,12 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
     pparams: the policies' parameters, batched over the instances.
     bounds: (V_l, V_u, Z_l) of the failure region.
     timestep: the physics time step (s); None: the scene's.
+    commands: one `speed.Command` per instance (batched), or None: the instances' own tasks.
+    max_strides: strides the StrideLog holds (with `commands`).
   Returns:
     (metrics as `rollout.summarize`'s, Record series batched over the instances (up to the
-    last failure) or None, seconds simulated).
+    last failure) or None, seconds simulated, `speed.StrideLog` batched over the instances
+    (numpy) with `commands`, else None).
   """
   robots.check_timestep(timestep)
   ps = [robots.get_robot(i.validate().robot, i.mass_scale, i.length_scale) for i in insts]
@@ -134,14 +140,20 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
     env = rollout.Env(model=None, geom=stack([robots.geometry(p, xp=np) for p in ps]),
                       gains=stack([i.gains() for i in insts]), task=task,
                       bounds=rollout.Bounds(*(np.full(n, v) for v in bounds)))
-    env, pparams = _wide((env, pparams))
+    env, pparams, cmd = _wide((env, pparams, commands))
 
     @jax.jit
-    def control(env, pparams, gs, qpos, qvel):
-      def one(env, pp, gs, q, v):
-        gs, tau, ev = ctl.step(action, env.geom, env.gains, env.task, gs, q, v, lambda o: policy(pp, o), dt)
-        return gs, tau, ev.touchdown, ev.step_length, rollout.failed(env.bounds, q, v)
-      return jax.vmap(one)(env, pparams, gs, qpos, qvel)
+    def control(env, pparams, cmd, gs, qpos, qvel, t):
+      def one(env, pp, cmd, gs, q, v, t):
+        task, pol, row = env.task, (lambda o: policy(pp, o)), None
+        if cmd is not None:  # as speed.simulate: the stride's ẋ_d is fixed at its start
+          ev = ctl.events(env.geom, env.gains, env.task, gs, q, v)
+          cmd = speed.advance(cmd, ev.stride_start, t, 1)
+          task, pol = speed.task_at(env.task, cmd.speed, scale_step), (lambda o: policy(pp, o, cmd.speed))
+          row = (ev.stride_start, cmd.speed, ev.vpcom_speed)
+        gs, tau, ev = ctl.step(action, env.geom, env.gains, task, gs, q, v, pol, dt)
+        return gs, tau, ev.touchdown, ev.step_length, rollout.failed(env.bounds, q, v), cmd, row
+      return jax.vmap(one)(env, pparams, cmd, gs, qpos, qvel, t)
 
     qpos0, qvel0 = jax.vmap(ctl.standing_start)(env.geom, env.task)
     for d, q, v in zip(datas, np.asarray(qpos0, np.float64), np.asarray(qvel0, np.float64)):
@@ -152,9 +164,13 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
     x_start = np.asarray(qpos0[:, 0], np.float64)
     x_last, z_sum, step_sum, last_step = x_start.copy(), np.zeros(n), np.zeros(n), np.zeros(n)
     samples = []
+    log = None if cmd is None else speed.StrideLog(*(np.full((n, max_strides), np.nan) for _ in range(4)),
+                                                   np.zeros((n, max_strides), bool))
+    logged = np.zeros(n, np.int64)
     for k in range(n_steps + 1):
       qpos, qvel = np.stack([d.qpos for d in datas]), np.stack([d.qvel for d in datas])
-      gs_next, tau, touchdown, step_length, fell = control(env, pparams, gs, qpos, qvel)
+      t = np.asarray([d.time for d in datas])
+      gs_next, tau, touchdown, step_length, fell, cmd, row = control(env, pparams, cmd, gs, qpos, qvel, t)
       if k:  # the state after step k - 1: as rollout.sim_step's failure check and metrics
         alive &= ~(np.asarray(fell) | diverged)
         walked += alive
@@ -162,9 +178,13 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
         z_sum += np.where(alive, qpos[:, 1] * dt, 0.0)
         if every and (k % every == 0 or not alive.any()):  # and where the last one fell
           samples.append(rollout.Record(
-              time=np.asarray([d.time for d in datas]), qpos=qpos, qvel=qvel,
-              state=np.asarray(jax.vmap(ctl.paper_state)(gs)), param=np.asarray(gs.param),
-              step_length=last_step.copy(), alive=alive.copy()))
+              time=t, qpos=qpos, qvel=qvel, state=np.asarray(jax.vmap(ctl.paper_state)(gs)),
+              param=np.asarray(gs.param), step_length=last_step.copy(), alive=alive.copy()))
+      if log is not None:  # a row per stride start, as speed.simulate's StrideLog
+        for i in np.flatnonzero(np.asarray(row[0]) & (logged < max_strides)):
+          for field, v in zip(log, (t[i], qpos[i, 0], row[1][i], row[2][i], alive[i])):
+            field[i, logged[i]] = v
+          logged[i] += 1
       if k == n_steps or not alive.any():
         break
       gs = gs_next
@@ -181,4 +201,4 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
   metrics = rollout.Metrics(alive=alive, walked=walked, x_start=x_start, x_last=x_last, hip_z_time=z_sum,
                             steps=steps, step_sum=step_sum, last_step=last_step)
   rec = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *samples) if every and samples else None
-  return rollout.summarize(metrics, dt), rec, n_steps * dt
+  return rollout.summarize(metrics, dt), rec, n_steps * dt, log

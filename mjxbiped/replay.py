@@ -163,8 +163,8 @@ def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instanc
   if engine == "mjx":
     metrics, rec, seconds = walk_mjx(saved.cfg, states, insts, duration, record_every, dt)
   else:
-    metrics, rec, seconds = reference.walk_batch(saved.cfg.impl.action, greedy(saved.cfg, jnp.float64), states, insts,
-                                                 saved.cfg.impl.bounds, duration, record_every, dt)
+    metrics, rec, seconds, _ = reference.walk_batch(saved.cfg.impl.action, greedy(saved.cfg, jnp.float64), states,
+                                                    insts, saved.cfg.impl.bounds, duration, record_every, dt)
   records = []
   for i, (k, inst) in enumerate(zip(rows, insts)):
     r = dict(learner=int(k), seed=saved.who.seeds[k], **dataclasses.asdict(inst))

@@ -1,6 +1,7 @@
 """Speed tracking under schedules of ẋ_d: saved learners (greedy) and the LIP heuristic walk the
-same schedules; per stride commanded ẋ_d, achieved ẋ′ (eq. 7) and mean hip speed; the RMS error
-over the settled strides (`speed.settled`); a Fig. 13-style figure.
+same schedules, on MJX or on C MuJoCo (`reference.walk_batch`, controller and CMAC in float64);
+per stride commanded ẋ_d, achieved ẋ′ (eq. 7) and mean hip speed; the RMS error over the
+settled strides (`speed.settled`); a Fig. 13-style figure.
 
 A learner without ẋ_d among its inputs (a constant-speed S3) walks with its own policy; for
 every walker the stance ankle's speed control (eq. 4) takes the commanded ẋ_d.
@@ -16,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import checkpoint, cli, learn, plots, policies, replay, results, speed, walk
+from mjxbiped import checkpoint, cli, learn, plots, policies, reference, replay, results, rollout, speed, walk
 from mjxbiped import controller as ctl
 
 STRIDE_FIELDS = ("policy", "learner", "seed", "schedule", "stride", "time", "commanded", "vpcom", "mean_speed", "settled")
@@ -34,34 +35,45 @@ def _commands(schedules, rows):
 
 
 def run_learners(saved: replay.Saved, learners: Sequence[int], schedules: Sequence[speed.Schedule],
-                 duration: float):
-  """Every (learner, schedule) pair walks `duration` s, learner-major, in one jitted call.
-  Returns (walking metric dicts, StrideLog with a leading batch axis; numpy)."""
+                 duration: float, engine: str = "mjx"):
+  """Every (learner, schedule) pair walks `duration` s, learner-major, on `engine` (mjx: one
+  jitted call). Returns (walking metric dicts, StrideLog with a leading batch axis; numpy)."""
   cfg = saved.cfg
   insts = replay.instances(saved, learners, [{}] * len(schedules))
   rows = np.repeat(np.asarray(learners), len(schedules))
-  env, dt = walk.build_batch(insts, cfg.timestep, cfg.impl.bounds)
-  states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[rows]), saved.agents)
+  states = jax.tree.map(lambda x: np.asarray(x)[rows], saved.agents)
   cmds = _commands(schedules, np.tile(np.arange(len(schedules)), len(learners)))
-  n_steps = int(round(duration / dt))
-  fn = speed.simulate(cfg.impl.action, replay.greedy(cfg), n_steps, max_strides(duration),
-                      cfg.impl.commanded and cfg.command.scale_step)
-  sim, log = fn(env, states, cmds)
-  return _metrics(sim, dt), jax.device_get(log)
+  scale = cfg.impl.commanded and cfg.command.scale_step
+  if engine == "c":
+    return _walk_c(cfg.impl.action, replay.greedy(cfg, jnp.float64), states, insts, cfg.impl.bounds, duration,
+                   cfg.timestep, cmds, scale)
+  env, dt = walk.build_batch(insts, cfg.timestep, cfg.impl.bounds)
+  fn = speed.simulate(cfg.impl.action, replay.greedy(cfg), int(round(duration / dt)), max_strides(duration), scale)
+  sim, log = fn(env, jax.tree.map(jnp.asarray, states), cmds)
+  return _metrics(jax.device_get(sim.metrics), dt), jax.device_get(log)
 
 
-def run_heuristic(inst: walk.Instance, schedules: Sequence[speed.Schedule], duration: float, timestep=None):
+def run_heuristic(inst: walk.Instance, schedules: Sequence[speed.Schedule], duration: float, timestep=None,
+                  engine: str = "mjx"):
   """The LIP foot placement (S1 action), given the commanded ẋ_d, walks every schedule."""
   (env, pp), dt = walk.heuristic_inputs([inst] * len(schedules), timestep)
   policy = lambda p, obs, v: policies.lip_foot_placement(p._replace(desired_speed=v), obs)
-  n_steps = int(round(duration / dt))
-  fn = speed.simulate(ctl.FOOT_X, policy, n_steps, max_strides(duration))
-  sim, log = fn(env, pp, _commands(schedules, range(len(schedules))))
-  return _metrics(sim, dt), jax.device_get(log)
+  cmds = _commands(schedules, range(len(schedules)))
+  if engine == "c":
+    return _walk_c(ctl.FOOT_X, policy, jax.device_get(pp), [inst] * len(schedules), rollout.S1_BOUNDS, duration,
+                   timestep, cmds, False)
+  sim, log = speed.simulate(ctl.FOOT_X, policy, int(round(duration / dt)), max_strides(duration))(env, pp, cmds)
+  return _metrics(jax.device_get(sim.metrics), dt), jax.device_get(log)
 
 
-def _metrics(sim, dt):
-  m = jax.device_get(sim.metrics)
+def _walk_c(action, policy, pparams, insts, bounds, duration, timestep, cmds, scale):
+  m, _, _, log = reference.walk_batch(action, policy, pparams, insts, bounds, duration, timestep=timestep,
+                                      commands=jax.device_get(cmds), scale_step=scale,
+                                      max_strides=max_strides(duration))
+  return [dict(fell=bool(f), walked_s=float(w)) for f, w in zip(m["fell"], m["walked_s"])], log
+
+
+def _metrics(m, dt):
   return [dict(fell=bool(not m.alive[i]), walked_s=float(m.walked[i] * dt)) for i in range(len(m.alive))]
 
 
@@ -142,25 +154,26 @@ def schedule_seconds(name: str, pairs) -> float:
 
 
 def compare(runs: Sequence[str], saved: Sequence[replay.Saved], learners: Sequence[int], pairs: dict,
-            lengths: dict, settle: int, out: pathlib.Path):
+            lengths: dict, settle: int, out: pathlib.Path, engine: str = "mjx"):
   """The learners of the first run (`learners`), every learner of the others, and the LIP
   heuristic (on the first run's task) walk each schedule (`pairs[name]`, walked `lengths[name]`
-  s); writes out/tracking.json (per policy and schedule, and per walker), strides.csv and
-  tracking.png, and prints the table."""
+  s) on `engine`; writes out/tracking.json (per policy and schedule, and per walker),
+  strides.csv and tracking.png, and prints the table."""
   names = list(pairs)
   schedules = [speed.listed(p) for p in pairs.values()]
   duration = max(lengths.values())
-  print(f"{len(names)} schedule(s) of ẋ_d, {duration:g} s walked, {len(runs)} run(s) and the LIP heuristic", flush=True)
+  print(f"{len(names)} schedule(s) of ẋ_d, {duration:g} s walked, {len(runs)} run(s) and the LIP heuristic, on "
+        f"{'C MuJoCo' if engine == 'c' else 'MJX'}", flush=True)
   t0 = time.perf_counter()
   walkers = []  # (policy label, learner, seed, metrics, log) per walk, schedule-minor
   for i, (d, sv) in enumerate(zip(runs, saved)):
     ks = list(learners) if i == 0 else list(range(len(sv.who)))
-    metrics, logs = run_learners(sv, ks, schedules, duration)
+    metrics, logs = run_learners(sv, ks, schedules, duration, engine)
     label = f"{sv.cfg.implementation} ({pathlib.Path(d).parent.name or d})"
     walkers += [(label, k, sv.who.seeds[k], metrics[j], cli.take(logs, j))
                 for j, k in enumerate(np.repeat(ks, len(names)))]
   inst = saved[0].who.conditions[saved[0].who.cond[learners[0]]]
-  metrics, logs = run_heuristic(inst, schedules, duration, saved[0].cfg.timestep)
+  metrics, logs = run_heuristic(inst, schedules, duration, saved[0].cfg.timestep, engine)
   walkers += [(f"LIP heuristic ({inst.robot})", -1, None, metrics[j], cli.take(logs, j)) for j in range(len(names))]
   print(f"walked in {time.perf_counter() - t0:.1f} s wall")
 
@@ -185,7 +198,8 @@ def compare(runs: Sequence[str], saved: Sequence[replay.Saved], learners: Sequen
     print(f"  {label:32s} {name:10s} walked it {summ['walked_whole']:.0%}  RMS ẋ′ median {summ['rms_vpcom_median']:.3f} "
           f"p90 {summ['rms_vpcom_p90']:.3f}  mean speed median {summ['rms_mean_speed_median']:.3f} "
           f"p90 {summ['rms_mean_speed_p90']:.3f} m/s")
-  record = dict(schedules={n: pairs[n] for n in names}, seconds=lengths, settle_strides=settle, runs=list(runs),
+  record = dict(engine=engine, schedules={n: pairs[n] for n in names}, seconds=lengths, settle_strides=settle,
+                runs=list(runs),
                 table=table, walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
   results.write_json(out / "tracking.json", record)
   results.write_csv(out / "strides.csv", per_stride, STRIDE_FIELDS)

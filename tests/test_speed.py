@@ -274,6 +274,36 @@ def test_eval_tracks_every_learner_by_default(saved_run, tmp_path):
                    "--compare", str(ckpt.directory), "--out", str(tmp_path / "p")])
 
 
+def test_c_mujoco_tracking_agrees_with_mjx_over_the_first_strides(saved_run):
+  """Under a schedule, C MuJoCo (controller and CMAC in float64) walks a saved learner as MJX
+  does over its first strides: the same commands, stride starts and ẋ′ within tolerance, and
+  the fall (learner 0 falls after 1.75 s, learner 1 after 0.9 s) within a few steps."""
+  _, _, ckpt = saved_run
+  saved = replay.load(ckpt.directory)
+  sched = [speed.listed(speed.parse("0:0.6,0.3:0.9,0.6:0.5", BOUNDS))]
+  got = {e: tracking.run_learners(saved, [0, 1], sched, 2.0, e) for e in ("mjx", "c")}
+  for k in range(2):
+    walked = [got[e][0][k]["walked_s"] for e in ("mjx", "c")]
+    assert all(got[e][0][k]["fell"] for e in ("mjx", "c"))
+    assert abs(walked[0] - walked[1]) <= 0.02, walked  # 10 steps of 0.002 s
+  mjx, c = (speed.strides(jax.tree.map(lambda x: x[0], got[e][1])) for e in ("mjx", "c"))
+  assert len(mjx["time"]) == len(c["time"]) >= 4
+  np.testing.assert_array_equal(mjx["commanded"], c["commanded"])
+  np.testing.assert_allclose(c["time"], mjx["time"], rtol=0, atol=0.004)  # two physics steps
+  np.testing.assert_allclose(c["vpcom"][:3], mjx["vpcom"][:3], rtol=0, atol=0.01)  # before the fall sets in
+
+
+def test_eval_tracks_on_c_mujoco(saved_run, tmp_path):
+  _, _, ckpt = saved_run
+  out = tmp_path / "o"
+  eval_cli.main(["--checkpoint", str(ckpt.directory), "--speed-schedule", "0:0.6,1.5:0.8", "--duration", "2",
+                 "--engine", "c", "--out", str(out)])
+  record = json.loads((out / "tracking.json").read_text())
+  assert record["engine"] == "c"
+  heuristic = [w for w in record["walkers"] if w["policy"].startswith("LIP")]
+  assert len(heuristic) == 1 and heuristic[0]["walked_whole"] and heuristic[0]["settled_strides"] > 0
+
+
 def test_old_configs_load_with_the_default_schedule():
   d = dataclasses.asdict(learn.Config(implementation="s3"))
   del d["command"]

@@ -81,10 +81,9 @@ def test_ankle_gain_reaches_the_physics():
     (["--video-seconds", "5"], "--video-seconds applies only with --video"),
     (["--compare", "a/checkpoints"], "--compare applies only with --speed-schedule"),
     (["--checkpoint", "a/checkpoints", "--settle-strides", "2"], "--settle-strides applies only with --speed-schedule"),
-    # Speed tracking walks MJX at the run's own step and draws its own figure.
+    # Speed tracking walks at the run's own step and draws its own figure.
     *[(["--checkpoint", "a/checkpoints", "--speed-schedule", "slow_fast"] + extra, f"{extra[0]} does not apply with --speed-schedule")
-      for extra in (["--engine", "c"], ["--engine", "mjx"], ["--timestep", "0.001"], ["--video", "w.mp4"],
-                    ["--plot-instance", "0"], ["--policy", "heuristic"])],
+      for extra in (["--timestep", "0.001"], ["--video", "w.mp4"], ["--plot-instance", "0"], ["--policy", "heuristic"])],
 ])
 def test_bad_input_refused(tmp_path, capsys, argv, needle):
   out = tmp_path / "run"
