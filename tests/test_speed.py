@@ -151,15 +151,25 @@ def saved_run(tmp_path_factory):
   return cfg, who, ckpt
 
 
-def test_replay_under_a_schedule_is_the_training_loops_greedy_walk(saved_run):
+SCHEDULE, SECONDS = "0:0.6,0.3:0.9,0.6:0.5", 2.0  # two changes of the command before learner 0 falls
+
+
+@pytest.fixture(scope="module")
+def mjx_walks(saved_run):
+  """Both saved learners walked on MJX under SCHEDULE (one compile, shared by the tests)."""
+  saved = replay.load(saved_run[2].directory)
+  return tracking.run_learners(saved, [0, 1], [speed.listed(speed.parse(SCHEDULE, BOUNDS))], SECONDS)
+
+
+def test_replay_under_a_schedule_is_the_training_loops_greedy_walk(saved_run, mjx_walks):
   """tracking.run_learners walks the saved CMACs under a listed schedule as learn.step walks
   them in one trial with updates off: the same time to the fall and the same stride starts,
   across two changes of the command."""
   cfg, who, ckpt = saved_run
   saved = replay.load(ckpt.directory)
-  pairs = speed.parse("0:0.6,0.3:0.9,0.6:0.5", BOUNDS)
-  seconds = 2.0
-  metrics, log = tracking.run_learners(saved, [0, 1], [speed.listed(pairs)], seconds)
+  pairs = speed.parse(SCHEDULE, BOUNDS)
+  seconds = SECONDS
+  metrics, log = mjx_walks
   env, ln, dt = experiment.setup(cfg, who)
   cmds = jax.tree.map(lambda c: jnp.broadcast_to(c, (2,) + c.shape), speed.listed(pairs))
   ln = ln._replace(agent=jax.tree.map(jnp.asarray, saved.agents), command=ln.command._replace(schedule=cmds))
@@ -274,14 +284,13 @@ def test_eval_tracks_every_learner_by_default(saved_run, tmp_path):
                    "--compare", str(ckpt.directory), "--out", str(tmp_path / "p")])
 
 
-def test_c_mujoco_tracking_agrees_with_mjx_over_the_first_strides(saved_run):
+def test_c_mujoco_tracking_agrees_with_mjx_over_the_first_strides(saved_run, mjx_walks):
   """Under a schedule, C MuJoCo (controller and CMAC in float64) walks a saved learner as MJX
   does over its first strides: the same commands, stride starts and ẋ′ within tolerance, and
   the fall (learner 0 falls after 1.75 s, learner 1 after 0.9 s) within a few steps."""
-  _, _, ckpt = saved_run
-  saved = replay.load(ckpt.directory)
-  sched = [speed.listed(speed.parse("0:0.6,0.3:0.9,0.6:0.5", BOUNDS))]
-  got = {e: tracking.run_learners(saved, [0, 1], sched, 2.0, e) for e in ("mjx", "c")}
+  saved = replay.load(saved_run[2].directory)
+  sched = [speed.listed(speed.parse(SCHEDULE, BOUNDS))]
+  got = dict(mjx=mjx_walks, c=tracking.run_learners(saved, [0, 1], sched, SECONDS, "c"))
   for k in range(2):
     walked = [got[e][0][k]["walked_s"] for e in ("mjx", "c")]
     assert all(got[e][0][k]["fell"] for e in ("mjx", "c"))
