@@ -50,7 +50,7 @@ def run_learners(saved: replay.Saved, learners: Sequence[int], schedules: Sequen
   env, dt = walk.build_batch(insts, cfg.timestep, cfg.impl.bounds)
   fn = speed.simulate(cfg.impl.action, replay.greedy(cfg), int(round(duration / dt)), max_strides(duration), scale)
   sim, log = fn(env, jax.tree.map(jnp.asarray, states), cmds)
-  return _metrics(jax.device_get(sim.metrics), dt), jax.device_get(log)
+  return _walkers(rollout.summarize(jax.device_get(sim.metrics), dt)), jax.device_get(log)
 
 
 def run_heuristic(inst: walk.Instance, schedules: Sequence[speed.Schedule], duration: float, timestep=None,
@@ -63,18 +63,19 @@ def run_heuristic(inst: walk.Instance, schedules: Sequence[speed.Schedule], dura
     return _walk_c(ctl.FOOT_X, policy, jax.device_get(pp), [inst] * len(schedules), rollout.S1_BOUNDS, duration,
                    timestep, cmds, False)
   sim, log = speed.simulate(ctl.FOOT_X, policy, int(round(duration / dt)), max_strides(duration))(env, pp, cmds)
-  return _metrics(jax.device_get(sim.metrics), dt), jax.device_get(log)
+  return _walkers(rollout.summarize(jax.device_get(sim.metrics), dt)), jax.device_get(log)
 
 
 def _walk_c(action, policy, pparams, insts, bounds, duration, timestep, cmds, scale):
   m, _, _, log = reference.walk_batch(action, policy, pparams, insts, bounds, duration, timestep=timestep,
                                       commands=jax.device_get(cmds), scale_step=scale,
                                       max_strides=max_strides(duration))
-  return [dict(fell=bool(f), walked_s=float(w)) for f, w in zip(m["fell"], m["walked_s"])], log
+  return _walkers(m), log
 
 
-def _metrics(m, dt):
-  return [dict(fell=bool(not m.alive[i]), walked_s=float(m.walked[i] * dt)) for i in range(len(m.alive))]
+def _walkers(m):
+  """Per walker, from `rollout.summarize`'s metrics (either engine): fell and seconds walked."""
+  return [dict(fell=bool(f), walked_s=float(w)) for f, w in zip(m["fell"], m["walked_s"])]
 
 
 def saved_bounds(directory, step=None) -> tuple[float, float, float]:
@@ -199,8 +200,7 @@ def compare(runs: Sequence[str], saved: Sequence[replay.Saved], learners: Sequen
           f"p90 {summ['rms_vpcom_p90']:.3f}  mean speed median {summ['rms_mean_speed_median']:.3f} "
           f"p90 {summ['rms_mean_speed_p90']:.3f} m/s")
   record = dict(engine=engine, schedules={n: pairs[n] for n in names}, seconds=lengths, settle_strides=settle,
-                runs=list(runs),
-                table=table, walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
+                runs=list(runs), table=table, walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
   results.write_json(out / "tracking.json", record)
   results.write_csv(out / "strides.csv", per_stride, STRIDE_FIELDS)
   figure(panels, lengths, out / "tracking.png", f"ẋ_d and speeds per stride (RMS from stride {settle} after a change)")
