@@ -200,7 +200,8 @@ def compare(runs: Sequence[str], saved: Sequence[replay.Saved], learners: Sequen
           f"p90 {summ['rms_vpcom_p90']:.3f}  mean speed median {summ['rms_mean_speed_median']:.3f} "
           f"p90 {summ['rms_mean_speed_p90']:.3f} m/s")
   record = dict(engine=engine, schedules={n: pairs[n] for n in names}, seconds=lengths, settle_strides=settle,
-                runs=list(runs), table=table, walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
+                runs=list(runs), table=table,
+                walkers=[dict(policy=p, schedule=n, **r) for (p, n), rs in rows.items() for r in rs])
   results.write_json(out / "tracking.json", record)
   results.write_csv(out / "strides.csv", per_stride, STRIDE_FIELDS)
   figure(panels, lengths, out / "tracking.png", f"ẋ_d and speeds per stride (RMS from stride {settle} after a change)")

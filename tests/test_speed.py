@@ -168,7 +168,6 @@ def test_replay_under_a_schedule_is_the_training_loops_greedy_walk(saved_run, mj
   cfg, who, ckpt = saved_run
   saved = replay.load(ckpt.directory)
   pairs = speed.parse(SCHEDULE, BOUNDS)
-  seconds = SECONDS
   metrics, log = mjx_walks
   env, ln, dt = experiment.setup(cfg, who)
   cmds = jax.tree.map(lambda c: jnp.broadcast_to(c, (2,) + c.shape), speed.listed(pairs))
@@ -176,7 +175,7 @@ def test_replay_under_a_schedule_is_the_training_loops_greedy_walk(saved_run, mj
   with pytest.MonkeyPatch.context() as mp:
     mp.setattr(agent, "learn", lambda spec, state, *_: (state, jnp.float32(0.0)))
     # batch_fns' cache bypassed: the patched program must not serve other tests.
-    _, advance = learn.batch_fns.__wrapped__(cfg, int(round(seconds / dt)), donate=False)
+    _, advance = learn.batch_fns.__wrapped__(cfg, int(round(SECONDS / dt)), donate=False)
     ln = jax.device_get(advance(env, ln))
   assert all(m["fell"] for m in metrics) and np.all(ln.done)  # one trial each, to its fall
   np.testing.assert_allclose([m["walked_s"] for m in metrics], ln.curve[:, 0], rtol=0, atol=1e-6)
@@ -248,7 +247,7 @@ def test_frozen_walk_is_the_first_trials_schedule_walked_greedily(saved_run):
   cmds = jax.device_get(ln.command._replace(schedule=jax.tree.map(lambda c: jnp.stack([c, c]), every_stride)))
   walked, walks = replay.frozen(cfg, who, saved.agents, commands=cmds)
   assert not walks.any() and walked[0] > 1.0  # learner 0 walks 1.75 s
-  seconds = 2.0  # past learner 0's fall; the shapes of the tracking walks above, whose programs are cached
+  seconds = SECONDS  # past learner 0's fall; the shapes of mjx_walks, whose programs are cached
   assert walked[0] < seconds
   env, _ = walk.build_batch(who.instances(), cfg.timestep, cfg.impl.bounds)
   _, log = speed.simulate(cfg.impl.action, replay.greedy(cfg), int(round(seconds / dt)),
