@@ -14,6 +14,7 @@ learner's hip height, hip speed and actions in both engines, overlaid).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import pathlib
@@ -23,10 +24,11 @@ import time
 import jax
 import numpy as np
 
-from mjxbiped import checkpoint, cli, replay, results
+from mjxbiped import checkpoint, cli, replay, results, walk
 
 RECORD_EVERY = 10  # physics steps per sample: a hand-over (0.03 s) spans at least one sample
 HANDOVER, SINGLE = (7, 8), (5, 6)  # the paper's state numbers
+ENGINES = ("mjx", "c", "mjx_half_dt")
 
 
 def strides(rec, i):
@@ -44,6 +46,36 @@ def first_difference(a, b, tol=1e-6):
     if abs(u - v) > tol:
       return j
   return None if len(a) == len(b) else min(len(a), len(b))
+
+
+def condition_labels(who, learners):
+  """Per learner, its condition as the fields that differ between the run's conditions
+  (e.g. "robot=m2, mass_scale=0.7, length_scale=1.0"); "" where the run has one."""
+  conds = [dataclasses.asdict(c) for c in who.conditions]
+  own = lambda c: {**c, "ankle_gain": None} if c["ankle_gain"] == walk.Instance(c["robot"]).ankle_gain else c
+  varied = [f for f in conds[0] if len({repr(own(c)[f]) for c in conds}) > 1]  # a robot's own gain goes with it
+  return [", ".join(f"{f}={conds[who.cond[k]][f]}" for f in varied) for k in learners]
+
+
+def tally(rows):
+  """The fraction of `rows` whose walk did not fall, per engine; where the rows say whether
+  the learner was done under the frozen target, also how many were and the fraction of those."""
+  walks = lambda rs: {e: float(np.mean([r["walks"][e] for r in rs])) if rs else None for e in ENGINES}
+  out = dict(learners=len(rows), walks_fraction=walks(rows))
+  if rows and "done" in rows[0]:
+    done = [r for r in rows if r["done"]]
+    out.update(done=len(done), done_walks_fraction=walks(done))
+  return out
+
+
+def by_condition(rows):
+  """`tally` per condition, in the run's order of conditions; [] for a run of one."""
+  labels = list(dict.fromkeys(r["condition"] for r in rows))
+  return [] if labels == [""] else [dict(condition=c, **tally([r for r in rows if r["condition"] == c])) for c in labels]
+
+
+def _pct(f):
+  return "–" if f is None else f"{f:.1%}"
 
 
 def plot(rec_m, rec_c, i, label, path, diverge_t, window):
@@ -105,27 +137,35 @@ def main(argv=None):
     n_ok = sum(not r["fell"] for r in runs[name][0])
     print(f"{name:12s} dt {step:g} s: {n_ok}/{len(learners)} walk {args.duration:g} s ({walls[name]:.0f} s wall)",
           flush=True)
-  (rm, rec_m), (rc, rec_c), (rh, _) = runs["mjx"], runs["c"], runs["mjx_half_dt"]
+  rec_m, rec_c = runs["mjx"][1], runs["c"][1]
+  run_dir = pathlib.Path(args.checkpoint).resolve().parent
+  trained = {}  # the run's own counts, from training
+  if (run_dir / "summary.json").is_file():
+    trained = {r["learner"]: r for r in json.loads((run_dir / "summary.json").read_text()) if r["learner"] in learners}
+  labels = condition_labels(saved.who, learners)
   rows = []
   for i, k in enumerate(learners):
     sm, sc = strides(rec_m, i), strides(rec_c, i)
     j = first_difference(sm, sc)
-    row = dict(learner=k, seed=saved.who.seeds[k], walked_s=dict(mjx=rm[i]["walked_s"], c=rc[i]["walked_s"],
-                                                                 mjx_half_dt=rh[i]["walked_s"]),
+    row = dict(learner=k, seed=saved.who.seeds[k], condition=labels[i],
+               walked_s={e: runs[e][0][i]["walked_s"] for e in ENGINES},
+               walks={e: not runs[e][0][i]["fell"] for e in ENGINES},
                strides=dict(mjx=len(sm), c=len(sc)), first_different_stride=None if j is None else j + 1)  # 1: the first
+    if "trials_to_frozen" in trained.get(k, {}):  # under the frozen target
+      row["done"] = trained[k]["trials_to_frozen"] is not None
     if j is not None:
       row.update(first_difference_time_s=dict(mjx=sm[j][0] if j < len(sm) else None, c=sc[j][0] if j < len(sc) else None),
                  actions_there=dict(mjx=sm[j][1] if j < len(sm) else None, c=sc[j][1] if j < len(sc) else None))
     rows.append(row)
-  walks = {e: float(np.mean([not r["fell"] for r in runs[e][0]])) for e in runs}
-  same = float(np.mean([rm[i]["fell"] == rc[i]["fell"] for i in range(len(learners))]))
+  overall = tally(rows)
+  walks = overall["walks_fraction"]
+  same = float(np.mean([r["walks"]["mjx"] == r["walks"]["c"] for r in rows]))
   diffs = [r["first_different_stride"] for r in rows if r["first_different_stride"] is not None]
-  summary = dict(learners=len(learners), duration_s=args.duration, timestep_s=dt, walks_fraction=walks,
-                 same_outcome_c_vs_mjx=same, learners_with_different_actions=len(diffs),
+  summary = dict(duration_s=args.duration, timestep_s=dt, **overall, same_outcome_c_vs_mjx=same,
+                 learners_with_different_actions=len(diffs),
                  first_different_stride_median=float(np.median(diffs)) if diffs else None)
-  run_dir = pathlib.Path(args.checkpoint).resolve().parent
-  if (run_dir / "summary.json").is_file():  # the run's own counts, from training
-    recs = [r for r in json.loads((run_dir / "summary.json").read_text()) if r["learner"] in learners]
+  if trained:
+    recs = [trained[k] for k in learners]
     summary["paper_success_fraction"] = float(np.mean([r["success"] for r in recs]))
     if "trials_to_frozen" in recs[0]:  # under the frozen target
       ttt = [(r["trials_to_target"], r["trials_to_frozen"]) for r in recs]
@@ -134,10 +174,10 @@ def main(argv=None):
                      first_success_policy_walks_fraction=float(np.mean([f == t for t, f in ttt if t is not None])),
                      extra_trials_mean=float(np.mean(extra)) if extra else None,
                      extra_trials_median=float(np.median(extra)) if extra else None)
+  summary["by_condition"] = by_condition(rows)
   k_plot = args.plot_learner
   if k_plot is None:  # the first learner that walks in one engine and falls in the other, else 0
-    k_plot = next((r["learner"] for r in rows if (r["walked_s"]["mjx"] >= args.duration) != (r["walked_s"]["c"] >= args.duration)),
-                  learners[0])
+    k_plot = next((r["learner"] for r in rows if r["walks"]["mjx"] != r["walks"]["c"]), learners[0])
   i = learners.index(k_plot)
   d_t = rows[i].get("first_difference_time_s", {}).get("c")
   plot(rec_m, rec_c, i, f"learner {k_plot} (seed {saved.who.seeds[k_plot]}), greedy, learning off, dt {dt:g} s",
@@ -161,6 +201,16 @@ def main(argv=None):
     lines.append(f"done under the frozen target: {summary['frozen_target_success_fraction']:.1%}; policy right after "
                  f"the first success walks: {summary['first_success_policy_walks_fraction']:.1%}; extra trials over "
                  f"the paper's count: mean {summary['extra_trials_mean']}, median {summary['extra_trials_median']}")
+  if "done" in summary:
+    lines.append("of the done, walk: " + ", ".join(f"{e} {_pct(summary['done_walks_fraction'][e])}" for e in ENGINES))
+  if summary["by_condition"]:
+    done = "done" in summary
+    lines += ["", "| condition | learners | MJX | C MuJoCo | MJX dt/2 |" + (" done | of the done: MJX | C | dt/2 |" if done else ""),
+              "|---" * (8 if done else 5) + "|"]
+    for c in summary["by_condition"]:
+      lines.append(f"| {c['condition']} | {c['learners']} | " + " | ".join(_pct(c["walks_fraction"][e]) for e in ENGINES)
+                   + (f" | {c['done']} | " + " | ".join(_pct(c["done_walks_fraction"][e]) for e in ENGINES) if done else "")
+                   + " |")
   (out / "table.md").write_text("\n".join(lines) + "\n")
   print("\n".join(lines))
   print(f"results in {out}")

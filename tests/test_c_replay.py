@@ -13,13 +13,14 @@ actions differ is the second for 8 of them, the seventh at the median
 (results/frozen_replay/s1_cpu), while 63 of 64 walk 100 s or fall in both.
 """
 
+import importlib.util
 import json
 import pathlib
 
 import numpy as np
 import pytest
 
-from mjxbiped import replay
+from mjxbiped import experiment, replay, walk
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 LEARNERS = [0, 3]  # 3's greedy policy falls in its second stride, 0's walks on
@@ -81,3 +82,38 @@ def test_eval_engine_c_replays_on_c_mujoco(tmp_path):
   assert (r["learner"], r["engine"], r["timestep"]) == (3, "c", 0.001)
   assert r["fell"] and 0.6 < r["walked_s"] < 0.8  # learner 3's fall in its second stride, at half the step
   assert (out / "time_series.png").stat().st_size > 0
+
+
+def _study():
+  spec = importlib.util.spec_from_file_location("frozen_replay_study", REPO / "scripts/frozen_replay_study.py")
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  return module
+
+
+def test_study_tallies_per_condition():
+  study = _study()
+  conds = [walk.Instance(robot=r, mass_scale=m) for r in ("spring_flamingo", "m2") for m in (0.7, 1.0)]
+  who = experiment.Learners.grid(conds, num_seeds=2)
+  labels = study.condition_labels(who, range(len(who)))
+  # the robots' own ankle gains differ but go with the robot: not part of the label
+  assert labels[::2] == ["robot=spring_flamingo, mass_scale=0.7", "robot=spring_flamingo, mass_scale=1.0",
+                         "robot=m2, mass_scale=0.7", "robot=m2, mass_scale=1.0"]
+  assert study.condition_labels(experiment.Learners.grid(conds[:1], 3), [0, 2]) == ["", ""]
+  walks = [(1, 1, 1), (1, 0, 1), (0, 0, 0), (1, 1, 0)] + [(1, 1, 1)] * 4
+  done = [True, True, False, True, True, False, True, True]
+  rows = [dict(condition=c, walks=dict(zip(study.ENGINES, map(bool, w))), done=d) for c, w, d in zip(labels, walks, done)]
+  table = study.by_condition(rows)
+  assert [t["condition"] for t in table] == labels[::2]
+  first = table[0]
+  assert first["learners"] == 2 and first["done"] == 2
+  assert first["walks_fraction"] == dict(mjx=1.0, c=0.5, mjx_half_dt=1.0)
+  assert first["done_walks_fraction"] == first["walks_fraction"]
+  second = table[1]  # one done, and that one walks but at half the step
+  assert second["done"] == 1 and second["walks_fraction"] == dict(mjx=0.5, c=0.5, mjx_half_dt=0.0)
+  assert second["done_walks_fraction"] == dict(mjx=1.0, c=1.0, mjx_half_dt=0.0)
+  overall = study.tally(rows)
+  assert overall["learners"] == 8 and overall["done"] == 6 and overall["walks_fraction"]["c"] == 6 / 8
+  assert study.by_condition([dict(r, condition="") for r in rows]) == []
+  no_target = study.tally([{k: v for k, v in r.items() if k != "done"} for r in rows])
+  assert "done" not in no_target and "done_walks_fraction" not in no_target
