@@ -4,8 +4,9 @@ Each learner of a checkpoint walks from its standing start with learning off, fo
 seconds: on MJX (float32) at the run's time step, on C MuJoCo at the same step (controller,
 state machine and CMAC lookup in float64, `reference.walk_batch`) and on MJX at half the step.
 Per learner: the time walked in each, and where C and MJX first choose different actions
-(stride, time, the two actions). Writes DIR/study.json, DIR/table.md and DIR/gait.png (one
-learner's hip height, hip speed and actions in both engines, overlaid).
+(stride, time, the two actions); per condition of the run, the fractions that walk. Writes
+DIR/study.json, DIR/table.md, DIR/gait.png (one learner's hip height, hip speed and actions in
+both engines, overlaid) and, for a mass × length grid, DIR/grid_c_walks_ROBOT.png.
 
   python scripts/frozen_replay_study.py --checkpoint tests/fixtures/s1_b20_run/checkpoints \\
       --out results/frozen_replay/s1_cpu
@@ -24,7 +25,7 @@ import time
 import jax
 import numpy as np
 
-from mjxbiped import checkpoint, cli, replay, results, walk
+from mjxbiped import checkpoint, cli, plots, replay, results, walk
 
 RECORD_EVERY = 10  # physics steps per sample: a hand-over (0.03 s) spans at least one sample
 HANDOVER, SINGLE = (7, 8), (5, 6)  # the paper's state numbers
@@ -72,6 +73,29 @@ def by_condition(rows):
   """`tally` per condition, in the run's order of conditions; [] for a run of one."""
   labels = list(dict.fromkeys(r["condition"] for r in rows))
   return [] if labels == [""] else [dict(condition=c, **tally([r for r in rows if r["condition"] == c])) for c in labels]
+
+
+def grid_maps(who, rows, duration, out):
+  """Where the run's conditions form a mass × length grid: per robot, a heatmap of the fraction
+  of each cell's learners (those done, under the frozen target) whose policy walks in C MuJoCo."""
+  insts = [who.conditions[who.cond[r["learner"]]] for r in rows]
+  ms, ls = sorted({i.mass_scale for i in insts}), sorted({i.length_scale for i in insts})
+  if len(ms) < 2 or len(ls) < 2:
+    return []
+  recs = [dict(r, robot=i.robot, mass_scale=i.mass_scale, length_scale=i.length_scale) for r, i in zip(rows, insts)]
+  done = "done" in rows[0]
+
+  def cell(rs):
+    t = tally(rs)
+    return dict(c=t["done_walks_fraction" if done else "walks_fraction"]["c"])
+
+  paths = []
+  for robot in dict.fromkeys(i.robot for i in insts):
+    table = results.on_grid([r for r in recs if r["robot"] == robot], dict(mass_scale=ms, length_scale=ls), cell)
+    paths.append(out / f"grid_c_walks_{robot}.png")
+    plots.grid_heatmap(table, "c", ms, ls, paths[-1], f"fraction walking {duration:g} s in C MuJoCo",
+                       f"{robot}: of the {'done ' if done else ''}learners per cell (blank: none)", vmin=0, vmax=1)
+  return paths
 
 
 def _pct(f):
@@ -182,11 +206,13 @@ def main(argv=None):
   d_t = rows[i].get("first_difference_time_s", {}).get("c")
   plot(rec_m, rec_c, i, f"learner {k_plot} (seed {saved.who.seeds[k_plot]}), greedy, learning off, dt {dt:g} s",
        out / "gait.png", d_t, args.plot_seconds)
+  maps = grid_maps(saved.who, rows, args.duration, out)
   dev = jax.devices()[0]
   result = dict(command="python " + " ".join(sys.argv), checkpoint=str(args.checkpoint), step=saved.step,
                 date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 device=f"{dev.platform} ({dev.device_kind})", versions=checkpoint.versions(), wall_s=walls,
-                summary=summary, plotted_learner=k_plot, learners=rows)
+                summary=summary, plotted_learner=k_plot, figures=[p.name for p in [out / "gait.png", *maps]],
+                learners=rows)
   results.write_json(out / "study.json", result)
   lines = [f"| engine | dt (s) | walk {args.duration:g} s |", "|---|---|---|",
            f"| MJX float32 | {dt:g} | {walks['mjx']:.1%} |", f"| C MuJoCo float64 | {dt:g} | {walks['c']:.1%} |",

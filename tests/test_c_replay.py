@@ -117,3 +117,14 @@ def test_study_tallies_per_condition():
   assert study.by_condition([dict(r, condition="") for r in rows]) == []
   no_target = study.tally([{k: v for k, v in r.items() if k != "done"} for r in rows])
   assert "done" not in no_target and "done_walks_fraction" not in no_target
+
+
+def test_study_maps_a_mass_length_grid(tmp_path):
+  study = _study()
+  conds = [walk.Instance(mass_scale=m, length_scale=l) for m in (0.7, 1.0) for l in (0.9, 1.0, 1.1)]
+  who = experiment.Learners.grid(conds, num_seeds=1)
+  rows = [dict(learner=k, condition="", walks=dict(mjx=True, c=k % 2 == 0, mjx_half_dt=True), done=k != 5)
+          for k in range(len(who))]
+  paths = study.grid_maps(who, rows, 100.0, tmp_path)
+  assert [p.name for p in paths] == ["grid_c_walks_spring_flamingo.png"] and paths[0].stat().st_size > 0
+  assert study.grid_maps(experiment.Learners.grid(conds[:3], 1), rows[:3], 100.0, tmp_path) == []  # one mass
