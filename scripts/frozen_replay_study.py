@@ -232,7 +232,7 @@ def main(argv=None):
   if summary["by_condition"]:
     done = "done" in summary
     lines += ["", "| condition | learners | MJX | C MuJoCo | MJX dt/2 |" + (" done | of the done: MJX | C | dt/2 |" if done else ""),
-              "|---" * (8 if done else 5) + "|"]
+              "|---" * (9 if done else 5) + "|"]
     for c in summary["by_condition"]:
       lines.append(f"| {c['condition']} | {c['learners']} | " + " | ".join(_pct(c["walks_fraction"][e]) for e in ENGINES)
                    + (f" | {c['done']} | " + " | ".join(_pct(c["done_walks_fraction"][e]) for e in ENGINES) if done else "")
