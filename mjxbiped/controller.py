@@ -24,6 +24,7 @@ FOOT_X = "foot_x"  # S1: learn the swing-foot end position, swing time fixed
 SWING_TIME = "swing_time"  # S2/S3: learn the swing time, step length fixed
 CONTACT_TOL = 1e-3  # m; a heel/toe sphere this close to the floor counts as touching
 DESCENT_FLOOR = 0.05  # m below the sole: the descending swing target stops there
+Z = 1  # qpos index of the hip height
 
 
 class Task(NamedTuple):
@@ -80,9 +81,10 @@ def init_gait() -> GaitState:
                    com_passed=jnp.bool_(False), vpcom_speed=f)
 
 
-def standing_start(g: Geometry, task: Task):
+def standing_start(g: Geometry, task: Task, gains: Gains | None = None):
   """(qpos, qvel) of the standing posture: feet together under the hip at the desired height,
-  hip moving forward at the initial speed with both feet still on the floor."""
+  hip moving forward at the initial speed with both feet still on the floor. (`gains`: unused;
+  `controller3d.standing_start`'s sideways sway needs them.)"""
   reach = g.hip_height - g.ankle_height
   a_t = jnp.arccos((g.thigh**2 + reach**2 - g.shin**2) / (2 * g.thigh * reach))
   a_s = jnp.arccos((g.shin**2 + reach**2 - g.thigh**2) / (2 * g.shin * reach))
@@ -107,6 +109,17 @@ def _pick(i, pair):
   return jax.tree.map(lambda a, b: jnp.where(i == 0, a, b), *pair)
 
 
+def transitions(gains, gs: GaitState, contact):
+  """The support phases' transitions at this step, from the feet's (right, left) floor contact:
+  (single support, the swing foot touches down, a stride (single support) begins, the stance
+  leg after this step). Touch-down needs T_swing elapsed; the hand-over lasts `gains.handover`."""
+  st, sw = gs.stance, 1 - gs.stance
+  single = ~gs.handover & ~gs.fresh
+  touchdown = single & (gs.t >= gs.swing_time) & jnp.where(sw == 0, contact[0], contact[1])
+  handed_over = gs.handover & (gs.t >= gains.handover)
+  return single, touchdown, gs.fresh | handed_over, jnp.where(handed_over, sw, st)
+
+
 def step(action: str, g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos, qvel,
          policy: Callable[[StrideObs], jax.Array], dt: float):
   """One control step: state machine, then torques.
@@ -125,19 +138,14 @@ def step(action: str, g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos
   ankle_x = [l.ankle[0] for l in legs]
 
   # -- state machine ---------------------------------------------------------------------
-  st = gs.stance
-  sw = 1 - st
-  single = ~gs.handover & ~gs.fresh
-  touchdown = single & (gs.t >= gs.swing_time) & jnp.where(sw == 0, contact[0], contact[1])
-  handed_over = gs.handover & (gs.t >= gains.handover)
-  stride_start = gs.fresh | handed_over
+  st, sw = gs.stance, 1 - gs.stance
+  single, touchdown, stride_start, new_st = transitions(gains, gs, contact)
   step_length = _pick(sw, ankle_x) - _pick(st, ankle_x)
 
   com_x = kin.com(g, qpos)[0]
   passing = single & ~gs.com_passed & (com_x >= _pick(st, ankle_x))
   vpcom = jnp.where(passing | ~gs.com_passed, speed, gs.vpcom_speed)
 
-  new_st = jnp.where(handed_over, sw, st)
   new_sw = 1 - new_st
   stance_leg, swing_leg, swing_leg_d = _pick(new_st, legs), _pick(new_sw, legs), _pick(new_sw, legs_d)
   obs = StrideObs(speed=speed, x_ha=stance_leg.ankle[0] - hip_x,
@@ -174,19 +182,40 @@ def events(g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos, qvel) -> 
   return step(FOOT_X, g, gains, task, gs, qpos, qvel, lambda obs: jnp.float32(0.0), 0.0)[2]
 
 
+def ankle_torque(g, gains, task, speed):
+  """The stance ankle's local speed control, eq. 4 bounded by eq. 5–6 (0 with a limp ankle)."""
+  mg = g.total_mass * kin.G
+  return task.ankle_control * jnp.clip(
+      gains.b_ankle * (speed - task.desired_speed), -gains.k_heel * mg * g.heel, gains.k_toe * mg * g.toe)
+
+
+def swing_height(g, gains, gs):
+  """(z, ż) of the swing ankle's target: a cubic lift from its height at stride start to l_lh
+  above the sole's standing height over [0, t1]; after T_swing a descent at v_descend, down to
+  DESCENT_FLOOR below the floor at most, until contact."""
+  top = g.ankle_height + gains.lift
+  u = jnp.clip(gs.t / gains.t_lift, 0.0, 1.0)
+  z_up = gs.swing_z0 + (top - gs.swing_z0) * (3 * u**2 - 2 * u**3)
+  vz_up = jnp.where(gs.t < gains.t_lift, (top - gs.swing_z0) * (6 * u - 6 * u**2) / gains.t_lift, 0.0)
+  late = gs.t - gs.swing_time
+  z_down = jnp.maximum(top - gains.v_descend * late, g.ankle_height - DESCENT_FLOOR)
+  descending = late > 0
+  z_des = jnp.where(descending, z_down, z_up)
+  vz_des = jnp.where(descending, jnp.where(z_down > g.ankle_height - DESCENT_FLOOR, -gains.v_descend, 0.0), vz_up)
+  return z_des, vz_des
+
+
 def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
   z, pitch, speed = qpos[1], qpos[2], qvel[0]
   q_legs = (qpos[3:6], qpos[6:9])
   leg_mass = g.masses[1] + g.masses[2] + g.masses[3]
-  mg = g.total_mass * kin.G
 
   # Stance: virtual spring-dampers on hip height and body pitch; f_x chosen so that the
   # ankle torque of Jᵀf is the local speed control of eq. 4–6. The stance leg's own link
   # gravity is compensated on top (bounding the sum instead made M2 over-speed within 1 s).
   f_z = gains.k_z * (g.hip_height - z) - gains.b_z * qvel[1] + (g.total_mass - leg_mass) * kin.G
   m_pitch = -gains.k_pitch * pitch - gains.b_pitch * qvel[2]
-  tau_ankle = task.ankle_control * jnp.clip(
-      gains.b_ankle * (speed - task.desired_speed), -gains.k_heel * mg * g.heel, gains.k_toe * mg * g.toe)
+  tau_ankle = ankle_torque(g, gains, task, speed)
 
   def stance(i):
     leg, leg_d, ql = legs[i], legs_d[i], q_legs[i]
@@ -204,15 +233,7 @@ def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
     leg, leg_d, ql = legs[i], legs_d[i], q_legs[i]
     ref_x, ref_v = (qpos[0], speed) if hip_rel else (0.0, 0.0)
     x_des, vx_des = _cubic(gs.swing_x0, gs.swing_v0, gs.x_end, gs.swing_time, gs.t)
-    top = g.ankle_height + gains.lift
-    u = jnp.clip(gs.t / gains.t_lift, 0.0, 1.0)
-    z_up = gs.swing_z0 + (top - gs.swing_z0) * (3 * u**2 - 2 * u**3)
-    vz_up = jnp.where(gs.t < gains.t_lift, (top - gs.swing_z0) * (6 * u - 6 * u**2) / gains.t_lift, 0.0)
-    late = gs.t - gs.swing_time
-    z_down = jnp.maximum(top - gains.v_descend * late, g.ankle_height - DESCENT_FLOOR)
-    descending = late > 0
-    z_des = jnp.where(descending, z_down, z_up)
-    vz_des = jnp.where(descending, jnp.where(z_down > g.ankle_height - DESCENT_FLOOR, -gains.v_descend, 0.0), vz_up)
+    z_des, vz_des = swing_height(g, gains, gs)
     err = jnp.stack([ref_x + x_des - leg.ankle[0], z_des - leg.ankle[1]])
     err_d = jnp.stack([ref_v + vx_des - leg_d.ankle[0], vz_des - leg_d.ankle[1]])
     force = gains.k_swing * err + gains.b_swing * err_d

@@ -40,3 +40,43 @@ def lip_foot_placement(p: LipParams, obs: StrideObs) -> jax.Array:
   wt = p.omega * p.horizon
   v_hat = obs.speed * jnp.cosh(wt) + x0 * p.omega * jnp.sinh(wt)
   return jnp.clip(p.a * v_hat + p.b * (v_hat - p.desired_speed), *FOOT_X_RANGE)
+
+
+class LateralParams(NamedTuple):
+  omega: jax.Array  # sqrt(g / desired hip height)
+  horizon: jax.Array  # predicted time from stride start to touch-down (s)
+  offset: jax.Array  # b: how far outside the predicted capture point the foot lands (m)
+
+
+def lateral_params(g, gains, task) -> LateralParams:
+  """The frontal LIP placement's parameters for one instance of a 3D robot. In a periodic gait
+  of stride time T the hip centre stays a half step width w/2 from each stance foot and meets
+  it, LIP-predicted, with ẏ/ω = (w/2) tanh(ωT/2), so the foot lands b = (w/2)(1 − tanh(ωT/2))
+  outside the capture point; T is the sagittal LIP's horizon."""
+  omega = jnp.sqrt(kin.G / g.hip_height)
+  horizon = task.swing_time + gains.lift / gains.v_descend + gains.handover
+  return LateralParams(omega=omega, horizon=horizon,
+                       offset=g.step_width / 2 * (1 - jnp.tanh(omega * horizon / 2)))
+
+
+def lateral_placement(p: LateralParams, obs) -> jax.Array:
+  """The frontal baseline: the swing ankle's lateral end position, outward from the hip centre,
+  at the LIP-predicted capture point of the touch-down state plus the offset b."""
+  y0 = obs.lateral_offset  # hip centre relative to the stance ankle, toward the swing side
+  wt = p.omega * p.horizon
+  v_hat = obs.lateral_speed * jnp.cosh(wt) + y0 * p.omega * jnp.sinh(wt)
+  return v_hat / p.omega + p.offset
+
+
+class Lip3DParams(NamedTuple):
+  sagittal: LipParams
+  frontal: LateralParams
+
+
+def lip3d_params(g, gains, task, coeffs) -> Lip3DParams:
+  return Lip3DParams(lip_params(g, gains, task, coeffs), lateral_params(g, gains, task))
+
+
+def lip3d(p: Lip3DParams, obs):
+  """The hand-written 3D policy: (sagittal LIP foot placement, frontal LIP placement)."""
+  return lip_foot_placement(p.sagittal, obs), lateral_placement(p.frontal, obs)

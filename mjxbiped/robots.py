@@ -14,7 +14,7 @@ import dataclasses
 import math
 import numbers
 import pathlib
-from typing import NamedTuple, Sequence
+from typing import ClassVar, NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -93,9 +93,12 @@ class Robot:
   mass_scale: float = 1.0
   length_scale: float = 1.0
 
+  dims: ClassVar[int] = 2  # the planar robots; robots3d.Robot3D is 3
+  not_physical: ClassVar[tuple[str, ...]] = NOT_PHYSICAL
+
   def __post_init__(self):
     for f in dataclasses.fields(self):
-      if f.name in NOT_PHYSICAL:
+      if f.name in self.not_physical:
         continue
       v = getattr(self, f.name)
       if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
@@ -153,14 +156,19 @@ def register(robot: Robot) -> Robot:
   return robot
 
 
-def get_robot(name: str, mass_scale: float = 1.0, length_scale: float = 1.0) -> Robot:
-  """The named robot at the given scales; refuses unknown names and non-positive scales."""
+def get_robot(name: str, mass_scale: float = 1.0, length_scale: float = 1.0, hip_spacing_scale: float = 1.0) -> Robot:
+  """The named robot at the given scales; refuses unknown names, non-positive scales and a hip
+  spacing scale other than 1 on a planar robot (where the legs have no spacing)."""
   if name not in ROBOTS:
     raise ValueError(f"robot: unknown robot {name!r}; known: {', '.join(ROBOTS)}")
-  for field, v in (("mass_scale", mass_scale), ("length_scale", length_scale)):
+  for field, v in (("mass_scale", mass_scale), ("length_scale", length_scale), ("hip_spacing_scale", hip_spacing_scale)):
     if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
       raise ValueError(f"{field} must be a positive number, got {v!r}")
-  return ROBOTS[name].scaled(mass_scale, length_scale)
+  if ROBOTS[name].dims == 2:
+    if hip_spacing_scale != 1.0:
+      raise ValueError(f"hip_spacing_scale applies to a 3D robot only; {name!r} is planar (got {hip_spacing_scale})")
+    return ROBOTS[name].scaled(mass_scale, length_scale)
+  return ROBOTS[name].scaled(mass_scale, length_scale, hip_spacing_scale)
 
 
 class Geometry(NamedTuple):
@@ -183,8 +191,17 @@ class Geometry(NamedTuple):
   hip_height: jax.Array  # desired hip height
 
 
-def geometry(p: Robot, xp=jnp) -> Geometry:
-  """The scaled geometry of `p` (float32 for the controller; `xp=np` gives float64)."""
+def geometry(p: Robot, xp=jnp):
+  """The scaled geometry of `p` (float32 for the controller; `xp=np` gives float64): a
+  `Geometry`, or for a 3D robot a `robots3d.Geometry3D`."""
+  if p.dims == 3:
+    from mjxbiped import robots3d
+    return robots3d.geometry(p, xp)
+  return planar_geometry(p, xp)
+
+
+def planar_geometry(p: Robot, xp=jnp) -> Geometry:
+  """The sagittal geometry of `p`: the planar robot's, and the sagittal plane of a 3D one."""
   s, m = p.length_scale, p.mass_scale
   foot = p.foot_length * s
   heel = ANKLE_FROM_HEEL * foot
@@ -219,6 +236,9 @@ def build_model(p: Robot, timestep: float | None = None) -> mujoco.MjModel:
 
   `timestep`: the physics time step (s); None keeps the scene's (assets/scene.xml).
   """
+  if p.dims == 3:
+    from mjxbiped import robots3d
+    return robots3d.build_model(p, timestep)
   timestep = check_timestep(timestep)
   g = geometry(p, xp=np)
   inertia_scale = p.mass_scale * p.length_scale**2
@@ -293,3 +313,8 @@ def stack_models(models: Sequence[mujoco.MjModel]) -> mjx.Model:
 def model_axes(batched: mjx.Model):
   """`in_axes` for a model built by `stack_models`: 0 on array leaves, None on static ones."""
   return jax.tree.map(lambda x: 0 if isinstance(x, jax.Array) else None, batched)
+
+
+from mjxbiped import robots3d  # noqa: E402  (M2 in 3D builds on the records above)
+
+ROBOTS[robots3d.M2_3D.name] = robots3d.M2_3D

@@ -10,10 +10,12 @@ from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from mujoco import mjx
 
 from mjxbiped import controller as ctl
+from mjxbiped import controller3d
 from mjxbiped.robots import Geometry, model_axes
 
 
@@ -76,6 +78,13 @@ class Record(NamedTuple):
   alive: jax.Array
 
 
+def controller_for(model):
+  """The controller of a model's layout (an `mjx.Model` or `mujoco.MjModel`): `controller` for
+  the planar robots, `controller3d` for a free-floating body. Both have `step`, `events`,
+  `standing_start`, `init_gait`, `failed` and `Z`, the hip height's qpos index."""
+  return controller3d if int(model.jnt_type[0]) == mujoco.mjtJoint.mjJNT_FREE else ctl
+
+
 def failed(bounds: Bounds, qpos, qvel):
   finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
   out = (qvel[0] < bounds.v_low) | (qvel[0] > bounds.v_high) | (qpos[1] < bounds.z_low)
@@ -83,7 +92,7 @@ def failed(bounds: Bounds, qpos, qvel):
 
 
 def init(env: Env) -> Sim:
-  return start(env.model, *ctl.standing_start(env.geom, env.task))
+  return start(env.model, *controller_for(env.model).standing_start(env.geom, env.task, env.gains))
 
 
 def start(model: mjx.Model, qpos, qvel) -> Sim:
@@ -92,7 +101,7 @@ def start(model: mjx.Model, qpos, qvel) -> Sim:
   f = jnp.float32(0.0)
   metrics = Metrics(alive=jnp.bool_(True), walked=jnp.int32(0), x_start=qpos[0], x_last=qpos[0],
                     hip_z_time=f, steps=jnp.int32(0), step_sum=f, last_step=f)
-  return Sim(data=data, gait=ctl.init_gait(), metrics=metrics, qpos0=qpos, qvel0=qvel)
+  return Sim(data=data, gait=controller_for(model).init_gait(), metrics=metrics, qpos0=qpos, qvel0=qvel)
 
 
 # MuJoCo's state: what mjx.step reads before writing (ctrl is set by every step's controller;
@@ -122,12 +131,13 @@ def sim_step(action: str, policy: Callable, env: Env, pparams, sim: Sim, restart
   """
   d, model = sim.data, env.model
   dt = model.opt.timestep
+  c = controller_for(model)
   with jax.named_scope("controller"):  # named scopes label the compiled kernels (bench/step_profile.py)
-    gait, tau, events = ctl.step(action, env.geom, env.gains, env.task, sim.gait, d.qpos, d.qvel,
-                                 lambda obs: policy(pparams, obs), dt)
+    gait, tau, events = c.step(action, env.geom, env.gains, env.task, sim.gait, d.qpos, d.qvel,
+                               lambda obs: policy(pparams, obs), dt)
   d = mjx.step(model, d.replace(ctrl=tau))
   with jax.named_scope("failure"):
-    fell = failed(env.bounds, d.qpos, d.qvel)
+    fell = c.failed(env.bounds, d.qpos, d.qvel)
   m = sim.metrics
   alive = m.alive & ~fell
   counted = m.alive & events.touchdown
@@ -139,7 +149,7 @@ def sim_step(action: str, policy: Callable, env: Env, pparams, sim: Sim, restart
   with jax.named_scope("metrics"):
     m = Metrics(alive=alive, walked=m.walked + alive, x_start=m.x_start,
                 x_last=jnp.where(alive, d.qpos[0], m.x_last),
-                hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[1] * dt, 0.0),
+                hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[c.Z] * dt, 0.0),
                 steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0),
                 last_step=jnp.where(counted, events.step_length, m.last_step))
   return sim._replace(data=d, gait=gait, metrics=m), events, fell

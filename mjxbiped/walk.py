@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxbiped import controller as ctl
+from mjxbiped import controller3d
 from mjxbiped import policies, results, robots, rollout
 
 SWING_TIME_RANGE = (0.20, 1.00)  # s; the paper's action set of Tables III–IV
@@ -32,10 +33,28 @@ class Instance:
   desired_speed: float = 0.7
   ankle_control: bool = True
   ankle_gain: float | None = None  # B_a of eq. 4 (N s); None: the robot's (robots.Robot.gains)
+  hip_spacing_scale: float = 1.0  # a 3D robot's hip spacing (and step width) × this
 
   def __post_init__(self):
     if self.ankle_gain is None and self.robot in robots.ROBOTS:
       object.__setattr__(self, "ankle_gain", robots.ROBOTS[self.robot].gains.b_ankle)
+
+  @property
+  def variant(self) -> tuple:
+    """What the MuJoCo compiler builds: (robot, mass scale, length scale, hip spacing scale)."""
+    return self.robot, self.mass_scale, self.length_scale, self.hip_spacing_scale
+
+  @property
+  def dims(self) -> int:
+    return robots.ROBOTS[self.robot].dims
+
+  def record(self) -> dict:
+    """The fields as a dict, without the 3D-only hip spacing scale where it is 1 (so records,
+    tables and run fingerprints of planar runs read as before it existed)."""
+    d = dataclasses.asdict(self)
+    if d["hip_spacing_scale"] == 1.0:
+      del d["hip_spacing_scale"]
+    return d
 
   def gains(self) -> robots.Gains:
     """The robot's controller gains with this instance's ankle gain."""
@@ -43,7 +62,7 @@ class Instance:
 
   def validate(self):
     """Refuses bad settings with a message naming the field (before anything compiles)."""
-    robots.get_robot(self.robot, self.mass_scale, self.length_scale)
+    robots.get_robot(*self.variant)
     lo, hi = SWING_TIME_RANGE
     if not lo - 1e-9 <= self.swing_time <= hi + 1e-9:
       raise ValueError(f"swing_time must lie in the paper's [{lo}, {hi}] s, got {self.swing_time}")
@@ -78,9 +97,11 @@ def build_batch(instances: Sequence[Instance], timestep: float | None = None,
   robots.check_timestep(timestep)
   for inst in instances:
     inst.validate()
+  if len({inst.dims for inst in instances}) > 1:
+    raise ValueError("robot: planar and 3D robots cannot share a batch (their models differ in layout)")
   variants, index = {}, []
   for inst in instances:
-    key = (inst.robot, inst.mass_scale, inst.length_scale)
+    key = inst.variant
     if key not in variants:
       p = robots.get_robot(*key)
       variants[key] = (len(variants), robots.build_model(p, timestep), robots.geometry(p, xp=np))
@@ -96,17 +117,36 @@ def build_batch(instances: Sequence[Instance], timestep: float | None = None,
   gains = _stack([inst.gains() for inst in instances])
   n = len(instances)
   env = rollout.Env(model=model, geom=geom, gains=gains, task=jax.tree.map(jnp.asarray, task),
-                    bounds=rollout.Bounds(*(jnp.full((n,), v, jnp.float32) for v in bounds)))
+                    bounds=make_bounds(instances[0].dims, bounds, n))
   return env, float(models[0].opt.timestep)
+
+
+def make_bounds(dims: int, bounds, n: int, xp=jnp):
+  """The failure region of `n` instances: eq. 3's (V_l, V_u, Z_l), and for a 3D robot the
+  frontal plane's (`controller3d.FRONTAL_BOUNDS`)."""
+  if dims == 3:
+    return controller3d.Bounds3D(*(xp.full((n,), v, xp.float32) for v in (*bounds, *controller3d.FRONTAL_BOUNDS)))
+  return rollout.Bounds(*(xp.full((n,), v, xp.float32) for v in bounds))
+
+
+def heuristic_policy(dims: int):
+  """The hand-written policy (`rollout.simulate`'s `policy`): the LIP foot placement, with the
+  frontal LIP placement for a 3D robot."""
+  return policies.lip3d if dims == 3 else policies.lip_foot_placement
+
+
+def heuristic_params(env: rollout.Env, instances: Sequence[Instance]):
+  """The hand-written policy's parameters of a batch, from its env (batched)."""
+  coeffs = jnp.asarray([robots.ROBOTS[i.robot].lip for i in instances], jnp.float32)
+  make = policies.lip3d_params if instances[0].dims == 3 else policies.lip_params
+  return jax.vmap(make)(env.geom, env.gains, env.task, coeffs)
 
 
 def heuristic_inputs(instances: Sequence[Instance], timestep: float | None = None):
   """(env, LIP parameters): the arguments of `rollout.simulate`'s function for the LIP
   heuristic, and the time step (`timestep` as in `build_batch`)."""
   env, dt = build_batch(instances, timestep)
-  coeffs = jnp.asarray([robots.ROBOTS[i.robot].lip for i in instances], jnp.float32)
-  pp = jax.vmap(policies.lip_params)(env.geom, env.gains, env.task, coeffs)
-  return (env, pp), dt
+  return (env, heuristic_params(env, instances)), dt
 
 
 def run_heuristic(instances: Sequence[Instance], duration: float, record_every: int = 10,
@@ -122,13 +162,14 @@ def run_heuristic(instances: Sequence[Instance], duration: float, record_every: 
   args, dt = heuristic_inputs(instances, timestep)
   n_steps = int(round(duration / dt))
   record_every = min(record_every, n_steps) if record_every else 0
-  fn = rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n_steps, record_every)
+  fn = rollout.simulate(ctl.FOOT_X, heuristic_policy(instances[0].dims), n_steps, record_every)
   sim, rec = fn(*args)
   metrics = rollout.summarize(jax.device_get(sim.metrics), dt)
   records = []
   for k, inst in enumerate(instances):
     r = results.metric_record(metrics, k)
     r.update(robot=inst.robot, mass_scale=inst.mass_scale, length_scale=inst.length_scale,
+             **({"hip_spacing_scale": inst.hip_spacing_scale} if inst.dims == 3 else {}),
              swing_time=inst.swing_time, initial_speed=inst.initial_speed,
              ankle_control=inst.ankle_control, ankle_gain=inst.ankle_gain, duration_s=n_steps * dt)
     records.append(r)
