@@ -8,8 +8,8 @@ Jacobian) and the swing leg (its foot's target):
   ankle's pitch speed control of eq. 4–6, and the swing foot's forward end position (S1) or
   swing time (S2/S3), the learned parameter;
 * frontal: body roll by a virtual rotational spring-damper, held by the stance hip roll;
-  lateral balance by the swing foot's lateral end position (the frontal swing parameter: a
-  formula, `policies.lateral_placement`, or a second learner); the stance ankle roll as a
+  lateral balance by the swing foot's lateral end position (the frontal swing parameter: the
+  LIP formula of `policies.lateral_placement`, or a policy's own); the stance ankle roll as a
   local lateral control within the foot's width, as eq. 4–6 across the foot;
 * transverse: body yaw by a virtual rotational spring-damper, held by the stance hip yaw; the
   swing hip yaw keeps the swing foot pointing forward.
@@ -18,8 +18,8 @@ The stance leg's six joints take the body wrench (f_x, f_y, f_z, m_roll, m_pitch
 all three planes through its 6 × 6 Jacobian, with f_x and f_y chosen so that the ankle pitch
 and roll torques are the two local controls (the planar controller's choice of f_x, in 3D).
 The support-phase state machine is the planar one (`controller.transitions`), touch-down
-detected from the four corner contacts. A policy gives, once per stride, (sagittal parameter,
-lateral end position).
+detected from the four corner contacts. A policy gives, once per stride, the sagittal swing
+parameter, and may give the lateral end position beside it.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ import jax.numpy as jnp
 from mjxbiped import controller as ctl
 from mjxbiped import kinematics as kin
 from mjxbiped import kinematics3d as k3
+from mjxbiped import policies
 from mjxbiped.robots import CONTACT_RADIUS
 from mjxbiped.robots3d import Gains3D, Geometry3D
 
@@ -144,8 +145,9 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
          policy: Callable[[StrideObs3D], tuple], dt: float):
   """One control step: state machine, then torques (12,), as `controller.step`.
 
-  `policy`: StrideObs3D → (sagittal swing parameter, lateral end position outward from the hip
-  centre); its values are used only where a stride begins.
+  `policy`: StrideObs3D → the sagittal swing parameter, where the frontal plane's LIP formula
+  (`policies.lateral_placement`) places the foot sideways, or a tuple (sagittal parameter,
+  lateral end position outward from the hip centre); used only where a stride begins.
   """
   legs, legs_d = jax.jvp(lambda q: k3.legs(g, q), (qpos,), (k3.qpos_rate(qpos, qvel),))
   hip, vel = qpos[:3], qvel[:3]
@@ -168,16 +170,18 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
   obs = StrideObs3D(speed=vel[0], x_ha=stance_leg.ankle[0] - hip[0], step=stance_leg.ankle[0] - swing_leg.ankle[0],
                     lateral_speed=out * vel[1], lateral_offset=out * (hip[1] - stance_leg.ankle[1]),
                     width=jnp.abs(swing_leg.ankle[1] - stance_leg.ankle[1]))
-  param, lateral = policy(obs)
+  param = policy(obs)
+  hip_rel = action == ctl.FOOT_X
+  t_swing = task.swing_time if hip_rel else param
+  if isinstance(param, tuple):  # static: the policy places the foot sideways too
+    param, lateral = param
+  else:  # the frontal plane's formula
+    lateral = policies.lateral_placement(policies.lateral_params(g, gains, t_swing), obs)
   # The lateral target keeps the feet MIN_FOOT_GAP apart (they do not collide in the model).
   closest = out * (stance_leg.ankle[1] - hip[1]) + 2 * g.half_width + MIN_FOOT_GAP
   lateral = jnp.maximum(jnp.clip(lateral, *LATERAL_RANGE), closest)
-  hip_rel = action == ctl.FOOT_X
   ref_x, ref_v = (hip[0], vel[0]) if hip_rel else (0.0, 0.0)
-  if hip_rel:
-    x_end, t_swing = param, task.swing_time
-  else:
-    x_end, t_swing = stance_leg.ankle[0] + task.step_length, param
+  x_end = param if hip_rel else stance_leg.ankle[0] + task.step_length
 
   f32 = lambda v: jnp.asarray(v, jnp.float32)
   begun = GaitState3D(

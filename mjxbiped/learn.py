@@ -264,8 +264,9 @@ def make(cfg: Config):
     # Q(x′, ·) once per physics step serves the policy and the TD target alike; reading the
     # weights once also lets XLA update them in place instead of copying the table.
     d = ln.sim.data
+    plant = rollout.controller_for(env.model)
     with jax.named_scope("controller"):
-      ev_now = ctl.events(env.geom, env.gains, env.task, ln.sim.gait, d.qpos, d.qvel)
+      ev_now = plant.events(env.geom, env.gains, env.task, ln.sim.gait, d.qpos, d.qvel)
     command = ln.command
     if impl.commanded:  # a stride starting now takes its ẋ_d, for the policy and the controller
       command = speed.advance(command, ev_now.stride_start, d.time, ln.trial, ln.evaluation)
@@ -337,8 +338,9 @@ def evaluation_starts(cfg: Config, env: rollout.Env):
   """(qpos, qvel) of the evaluation trials' standing starts, stacked in order (the nominal one
   first, then one per frozen_starts offset): constant over a run, so a chunk computes them once."""
   offsets = jnp.asarray((0.0, *cfg.frozen_starts), jnp.float32)
-  return jax.vmap(lambda off: ctl.standing_start(
-      env.geom, env.task._replace(initial_speed=env.task.initial_speed + off)))(offsets)
+  start = rollout.controller_for(env.model).standing_start
+  return jax.vmap(lambda off: start(
+      env.geom, env.task._replace(initial_speed=env.task.initial_speed + off), env.gains))(offsets)
 
 
 @functools.lru_cache(maxsize=8)  # one compile per (config, chunk) in a process

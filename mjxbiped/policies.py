@@ -48,13 +48,13 @@ class LateralParams(NamedTuple):
   offset: jax.Array  # b: how far outside the predicted capture point the foot lands (m)
 
 
-def lateral_params(g, gains, task) -> LateralParams:
-  """The frontal LIP placement's parameters for one instance of a 3D robot. In a periodic gait
-  of stride time T the hip centre stays a half step width w/2 from each stance foot and meets
-  it, LIP-predicted, with ẏ/ω = (w/2) tanh(ωT/2), so the foot lands b = (w/2)(1 − tanh(ωT/2))
-  outside the capture point; T is the sagittal LIP's horizon."""
+def lateral_params(g, gains, swing_time) -> LateralParams:
+  """The frontal LIP placement's parameters for a stride of `swing_time` on a 3D robot. In a
+  periodic gait of stride time T the hip centre stays half a step width w/2 from each stance
+  foot, and the LIP meets the next foot with ẏ/ω = (w/2) tanh(ωT/2): the foot lands
+  b = (w/2)(1 − tanh(ωT/2)) outside the capture point. T is the sagittal LIP's horizon."""
   omega = jnp.sqrt(kin.G / g.hip_height)
-  horizon = task.swing_time + gains.lift / gains.v_descend + gains.handover
+  horizon = swing_time + gains.lift / gains.v_descend + gains.handover
   return LateralParams(omega=omega, horizon=horizon,
                        offset=g.step_width / 2 * (1 - jnp.tanh(omega * horizon / 2)))
 
@@ -66,17 +66,3 @@ def lateral_placement(p: LateralParams, obs) -> jax.Array:
   wt = p.omega * p.horizon
   v_hat = obs.lateral_speed * jnp.cosh(wt) + y0 * p.omega * jnp.sinh(wt)
   return v_hat / p.omega + p.offset
-
-
-class Lip3DParams(NamedTuple):
-  sagittal: LipParams
-  frontal: LateralParams
-
-
-def lip3d_params(g, gains, task, coeffs) -> Lip3DParams:
-  return Lip3DParams(lip_params(g, gains, task, coeffs), lateral_params(g, gains, task))
-
-
-def lip3d(p: Lip3DParams, obs):
-  """The hand-written 3D policy: (sagittal LIP foot placement, frontal LIP placement)."""
-  return lip_foot_placement(p.sagittal, obs), lateral_placement(p.frontal, obs)

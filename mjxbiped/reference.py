@@ -13,8 +13,7 @@ import mujoco
 import numpy as np
 
 from mjxbiped import controller as ctl
-from mjxbiped import policies, robots, rollout, speed
-from mjxbiped.walk import Instance
+from mjxbiped import policies, robots, rollout, speed, walk
 
 
 _DIVERGED = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
@@ -29,7 +28,7 @@ def default_solver(m: mujoco.MjModel) -> mujoco.MjModel:
   return m
 
 
-def walk_c(inst: Instance, duration: float, solver: str = "fast", timestep: float | None = None):
+def walk_c(inst: walk.Instance, duration: float, solver: str = "fast", timestep: float | None = None):
   """Walks one instance on C MuJoCo under the LIP heuristic.
 
   Args:
@@ -42,8 +41,9 @@ def walk_c(inst: Instance, duration: float, solver: str = "fast", timestep: floa
   robots.check_timestep(timestep)
   if solver not in ("fast", "default"):
     raise ValueError(f"solver must be 'fast' or 'default', got {solver!r}")
-  p = robots.get_robot(inst.robot, inst.mass_scale, inst.length_scale)
+  p = robots.get_robot(*inst.variant)
   m = robots.build_model(p, timestep)
+  c = rollout.controller_for(m)
   if solver == "default":
     default_solver(m)
   d = mujoco.MjData(m)
@@ -52,19 +52,19 @@ def walk_c(inst: Instance, duration: float, solver: str = "fast", timestep: floa
   task = ctl.Task(*(jnp.float32(v) for v in (inst.swing_time, inst.step_length, inst.desired_speed,
                                               inst.initial_speed, float(inst.ankle_control))))
   pp = policies.lip_params(g, gains, task, jnp.asarray(p.lip, jnp.float32))
-  bounds = rollout.Bounds(*(jnp.float32(v) for v in rollout.S1_BOUNDS))
+  bounds = jax.tree.map(lambda x: x[0], walk.make_bounds(p.dims, rollout.S1_BOUNDS, 1))
   dt = float(m.opt.timestep)
 
   @jax.jit
   def control(gs, qpos, qvel):
-    gs, tau, ev = ctl.step(ctl.FOOT_X, g, gains, task, gs, qpos, qvel,
-                           lambda o: policies.lip_foot_placement(pp, o), dt)
+    gs, tau, ev = c.step(ctl.FOOT_X, g, gains, task, gs, qpos, qvel,
+                         lambda o: policies.lip_foot_placement(pp, o), dt)
     return gs, tau, ev.touchdown, ev.step_length
 
-  fell_fn = jax.jit(lambda q, v: rollout.failed(bounds, q, v))
-  qpos, qvel = ctl.standing_start(g, task)
+  fell_fn = jax.jit(lambda q, v: c.failed(bounds, q, v))
+  qpos, qvel = c.standing_start(g, task, gains)
   d.qpos[:], d.qvel[:] = np.asarray(qpos), np.asarray(qvel)
-  gs = ctl.init_gait()
+  gs = c.init_gait()
   n = int(round(duration / dt))
   x0 = x_last = float(d.qpos[0])
   walked, z_sum, steps, step_sum, fell = 0, 0.0, 0, 0.0, False
@@ -80,7 +80,7 @@ def walk_c(inst: Instance, duration: float, solver: str = "fast", timestep: floa
       fell = True
       break
     walked += 1
-    z_sum += d.qpos[1] * dt
+    z_sum += d.qpos[c.Z] * dt
     x_last = float(d.qpos[0])
   wall = time.perf_counter() - t0
   walked_s = walked * dt
@@ -126,8 +126,11 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
     (numpy) with `commands`, else None).
   """
   robots.check_timestep(timestep)
-  ps = [robots.get_robot(i.validate().robot, i.mass_scale, i.length_scale) for i in insts]
+  ps = [robots.get_robot(*i.validate().variant) for i in insts]
+  if len({p.dims for p in ps}) > 1:
+    raise ValueError("robot: planar and 3D robots cannot share a batch (their models differ in layout)")
   models = [robots.build_model(p, timestep) for p in ps]
+  c = rollout.controller_for(models[0])
   datas = [mujoco.MjData(m) for m in models]
   dt, n = float(models[0].opt.timestep), len(insts)
   n_steps = int(round(duration / dt))
@@ -139,7 +142,7 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
     # No MJX model: C MuJoCo steps the instances' own MjModels.
     env = rollout.Env(model=None, geom=stack([robots.geometry(p, xp=np) for p in ps]),
                       gains=stack([i.gains() for i in insts]), task=task,
-                      bounds=rollout.Bounds(*(np.full(n, v) for v in bounds)))
+                      bounds=walk.make_bounds(ps[0].dims, bounds, n, xp=np))
     env, pparams, cmd = _wide((env, pparams, commands))
 
     @jax.jit
@@ -147,18 +150,18 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
       def one(env, pp, cmd, gs, q, v, t):
         task, pol, row = env.task, (lambda o: policy(pp, o)), None
         if cmd is not None:  # as speed.simulate: the stride's ẋ_d is fixed at its start
-          ev = ctl.events(env.geom, env.gains, env.task, gs, q, v)
+          ev = c.events(env.geom, env.gains, env.task, gs, q, v)
           cmd = speed.advance(cmd, ev.stride_start, t, 1)
           task, pol = speed.task_at(env.task, cmd.speed, scale_step), (lambda o: policy(pp, o, cmd.speed))
           row = (ev.stride_start, cmd.speed, ev.vpcom_speed)
-        gs, tau, ev = ctl.step(action, env.geom, env.gains, task, gs, q, v, pol, dt)
-        return gs, tau, ev.touchdown, ev.step_length, rollout.failed(env.bounds, q, v), cmd, row
+        gs, tau, ev = c.step(action, env.geom, env.gains, task, gs, q, v, pol, dt)
+        return gs, tau, ev.touchdown, ev.step_length, c.failed(env.bounds, q, v), cmd, row
       return jax.vmap(one)(env, pparams, cmd, gs, qpos, qvel, t)
 
-    qpos0, qvel0 = jax.vmap(ctl.standing_start)(env.geom, env.task)
+    qpos0, qvel0 = jax.vmap(c.standing_start)(env.geom, env.task, env.gains)
     for d, q, v in zip(datas, np.asarray(qpos0, np.float64), np.asarray(qvel0, np.float64)):
       d.qpos[:], d.qvel[:] = q, v
-    gs = _wide(jax.vmap(lambda _: ctl.init_gait())(jnp.arange(n)))
+    gs = _wide(jax.vmap(lambda _: c.init_gait())(jnp.arange(n)))
     alive, diverged = np.ones(n, bool), np.zeros(n, bool)
     walked, steps = np.zeros(n, np.int64), np.zeros(n, np.int64)
     x_start = np.asarray(qpos0[:, 0], np.float64)
@@ -175,7 +178,7 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
         alive &= ~(np.asarray(fell) | diverged)
         walked += alive
         x_last = np.where(alive, qpos[:, 0], x_last)
-        z_sum += np.where(alive, qpos[:, 1] * dt, 0.0)
+        z_sum += np.where(alive, qpos[:, c.Z] * dt, 0.0)
         if every and (k % every == 0 or not alive.any()):  # and where the last one fell
           samples.append(rollout.Record(
               time=t, qpos=qpos, qvel=qvel, state=np.asarray(jax.vmap(ctl.paper_state)(gs)),

@@ -129,24 +129,14 @@ def make_bounds(dims: int, bounds, n: int, xp=jnp):
   return rollout.Bounds(*(xp.full((n,), v, xp.float32) for v in bounds))
 
 
-def heuristic_policy(dims: int):
-  """The hand-written policy (`rollout.simulate`'s `policy`): the LIP foot placement, with the
-  frontal LIP placement for a 3D robot."""
-  return policies.lip3d if dims == 3 else policies.lip_foot_placement
-
-
-def heuristic_params(env: rollout.Env, instances: Sequence[Instance]):
-  """The hand-written policy's parameters of a batch, from its env (batched)."""
-  coeffs = jnp.asarray([robots.ROBOTS[i.robot].lip for i in instances], jnp.float32)
-  make = policies.lip3d_params if instances[0].dims == 3 else policies.lip_params
-  return jax.vmap(make)(env.geom, env.gains, env.task, coeffs)
-
-
 def heuristic_inputs(instances: Sequence[Instance], timestep: float | None = None):
   """(env, LIP parameters): the arguments of `rollout.simulate`'s function for the LIP
-  heuristic, and the time step (`timestep` as in `build_batch`)."""
+  heuristic, and the time step (`timestep` as in `build_batch`). On a 3D robot the controller's
+  frontal formula places the foot sideways."""
   env, dt = build_batch(instances, timestep)
-  return (env, heuristic_params(env, instances)), dt
+  coeffs = jnp.asarray([robots.ROBOTS[i.robot].lip for i in instances], jnp.float32)
+  pp = jax.vmap(policies.lip_params)(env.geom, env.gains, env.task, coeffs)
+  return (env, pp), dt
 
 
 def run_heuristic(instances: Sequence[Instance], duration: float, record_every: int = 10,
@@ -162,7 +152,7 @@ def run_heuristic(instances: Sequence[Instance], duration: float, record_every: 
   args, dt = heuristic_inputs(instances, timestep)
   n_steps = int(round(duration / dt))
   record_every = min(record_every, n_steps) if record_every else 0
-  fn = rollout.simulate(ctl.FOOT_X, heuristic_policy(instances[0].dims), n_steps, record_every)
+  fn = rollout.simulate(ctl.FOOT_X, policies.lip_foot_placement, n_steps, record_every)
   sim, rec = fn(*args)
   metrics = rollout.summarize(jax.device_get(sim.metrics), dt)
   records = []
