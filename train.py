@@ -282,7 +282,7 @@ def main(argv=None):
   if not args.resume and lead:
     results.write_json(out / "config.json", dict(
         preset=args.preset, options=opt, learn=dataclasses.asdict(cfg), implementation=dataclasses.asdict(cfg.impl),
-        conditions=[dataclasses.asdict(c) for c in who.conditions], seeds=sorted(set(who.seeds)),
+        conditions=[c.record() for c in who.conditions], seeds=sorted(set(who.seeds)),
         seed_varies=f"CMAC tiling offsets ({cfg.offsets}), from fold_in(key(base_seed), seed)",
         device=f"{dev.platform} ({dev.device_kind})", versions=checkpoint.versions()))
 
@@ -328,7 +328,7 @@ def main(argv=None):
     ks = [k for k in range(len(who)) if who.cond[k] == c]
     ttt = [records[k]["trials_to_target"] for k in ks]
     by_cond[condition_label(inst, swept)] = dict(
-        condition=dataclasses.asdict(inst), **stats.describe(ttt, cfg.max_trials, within=90),
+        condition=inst.record(), **stats.describe(ttt, cfg.max_trials, within=90),
         mean_speed_mps=float(np.mean([records[k]["mean_speed_mps"] for k in ks if records[k]["success"]] or [np.nan])),
         frozen_success=float(np.mean([records[k]["frozen_success"] for k in ks])) if frozen else None, learners=ks)
     if cfg.target == "frozen":  # the same statistics of the trials to a walking frozen policy

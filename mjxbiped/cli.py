@@ -27,6 +27,7 @@ SWEPT = {
     "desired_speed": (float, "0.7", "desired walking speed, m/s"),
     "ankle_control": (sweep.on_off, "on", "on: stance-ankle speed control (eq. 4-6); off: limp ankle"),
     "ankle_gain": (float, None, "B_a of eq. 4, stance-ankle torque per m/s of speed error (N s)"),
+    "hip_spacing_scale": (float, "1.0", "factor on a 3D robot's hip spacing and step width (m2_3d only)"),
 }
 
 
@@ -53,6 +54,9 @@ def instances_from_args(args):
   """(list of walk.Instance, swept values) from parsed args; validated, nothing compiled."""
   swept = swept_values(args)
   instances = [Instance(**combo).validate() for combo in sweep.product(swept)]
+  if len({i.dims for i in instances}) > 1:
+    raise ValueError(f"--robot: planar and 3D robots cannot share a batch (their models differ in layout); "
+                     f"run {', '.join(sorted({i.robot for i in instances if i.dims == 3}))} on its own")
   return instances, swept
 
 
@@ -85,4 +89,4 @@ def window(rec, t0: float, t1: float):
 
 
 def geometry_of(inst):
-  return robots.geometry(robots.get_robot(inst.robot, inst.mass_scale, inst.length_scale))
+  return robots.geometry(robots.get_robot(*inst.variant))

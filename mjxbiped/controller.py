@@ -69,6 +69,14 @@ class Events(NamedTuple):
   crossed: jax.Array  # bool: the COM passes this stride's stance ankle now (ẋ′ = obs.speed)
 
 
+def failed(bounds, qpos, qvel):
+  """In the failure region of eq. 3 (`rollout.Bounds`: hip speed outside [V_l, V_u], hip height
+  below Z_l), or not finite."""
+  finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
+  out = (qvel[0] < bounds.v_low) | (qvel[0] > bounds.v_high) | (qpos[1] < bounds.z_low)
+  return out | ~finite
+
+
 def paper_state(gs: GaitState):
   """The paper's state-machine number: 5/6 right/left support, 7/8 right→left / left→right."""
   return jnp.where(gs.handover, 7, 5) + gs.stance
@@ -189,19 +197,27 @@ def ankle_torque(g, gains, task, speed):
       gains.b_ankle * (speed - task.desired_speed), -gains.k_heel * mg * g.heel, gains.k_toe * mg * g.toe)
 
 
-def swing_height(g, gains, gs):
+def swing_height(g, gains, gs, ramp=None):
   """(z, ż) of the swing ankle's target: a cubic lift from its height at stride start to l_lh
   above the sole's standing height over [0, t1]; after T_swing a descent at v_descend, down to
-  DESCENT_FLOOR below the floor at most, until contact."""
+  DESCENT_FLOOR below the floor at most, until contact. With `ramp` (s) the descent speeds up
+  to v_descend over that time instead of at once (the 3D robot: a step in the target's speed
+  jolts the body about all three axes)."""
   top = g.ankle_height + gains.lift
   u = jnp.clip(gs.t / gains.t_lift, 0.0, 1.0)
   z_up = gs.swing_z0 + (top - gs.swing_z0) * (3 * u**2 - 2 * u**3)
   vz_up = jnp.where(gs.t < gains.t_lift, (top - gs.swing_z0) * (6 * u - 6 * u**2) / gains.t_lift, 0.0)
   late = gs.t - gs.swing_time
-  z_down = jnp.maximum(top - gains.v_descend * late, g.ankle_height - DESCENT_FLOOR)
+  if ramp is None:
+    drop, speed = gains.v_descend * late, gains.v_descend
+  else:
+    early = late < ramp
+    drop = gains.v_descend * jnp.where(early, late**2 / (2 * ramp), late - ramp / 2)
+    speed = gains.v_descend * jnp.where(early, late / ramp, 1.0)
+  z_down = jnp.maximum(top - drop, g.ankle_height - DESCENT_FLOOR)
   descending = late > 0
   z_des = jnp.where(descending, z_down, z_up)
-  vz_des = jnp.where(descending, jnp.where(z_down > g.ankle_height - DESCENT_FLOOR, -gains.v_descend, 0.0), vz_up)
+  vz_des = jnp.where(descending, jnp.where(z_down > g.ankle_height - DESCENT_FLOOR, -speed, 0.0), vz_up)
   return z_des, vz_des
 
 

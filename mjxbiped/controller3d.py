@@ -261,7 +261,7 @@ def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
     ref_x, ref_v = (hip[0], vel[0]) if hip_rel else (0.0, 0.0)
     x_des, vx_des = ctl._cubic(gs.swing_x0, gs.swing_v0, gs.x_end, gs.swing_time, gs.t)
     y_des, vy_des = ctl._cubic(gs.swing_y0, gs.swing_vy0, gs.y_end, gs.swing_time, gs.t)
-    z_des, vz_des = ctl.swing_height(g, gains, gs)
+    z_des, vz_des = ctl.swing_height(g, gains, gs, gains.descent_ramp)
     err = jnp.stack([ref_x + x_des, hip[1] + out * y_des, z_des]) - leg.ankle
     err_d = jnp.stack([ref_v + vx_des, vel[1] + out * vy_des, vz_des]) - leg_d.ankle
     force = gains.k_swing * err + gains.b_swing * err_d

@@ -55,7 +55,7 @@ class Learners:
 def fingerprint(cfg: learn.Config, who: Learners, base_seed: int, chunk_steps: int, batch: int | None = None) -> dict:
   """What makes a run: a checkpoint resumes only the run with the same fingerprint. `batch`:
   the learners padded to a multiple of the devices (len(who) on one device)."""
-  return dict(learn=dataclasses.asdict(cfg), conditions=[dataclasses.asdict(c) for c in who.conditions],
+  return dict(learn=dataclasses.asdict(cfg), conditions=[c.record() for c in who.conditions],
               cond=list(who.cond), seeds=list(who.seeds), base_seed=base_seed, chunk_steps=chunk_steps,
               batch=len(who) if batch is None else batch)
 
@@ -214,7 +214,7 @@ def summary(cfg: learn.Config, who: Learners, ln, dt: float, frozen=None) -> lis
     inst = who.conditions[who.cond[k]]
     ttt, ttf = int(ln.trials_to_target[k]), int(ln.trials_to_frozen[k])
     rec = dict(learner=k, seed=who.seeds[k], condition=who.cond[k], implementation=cfg.implementation,
-               **dataclasses.asdict(inst),
+               **inst.record(),
                trials_to_target=ttt if ttt > 0 else None, success=ttt > 0, done=bool(ln.done[k]),
                trials_run=int(np.sum(~np.isnan(ln.curve[k]))), max_trials=cfg.max_trials)
     if frozen is not None:
@@ -230,10 +230,10 @@ def write_curves(path: pathlib.Path, who: Learners, ln):
   """learning_curves.csv in long form: one row per learner and trial run, with its condition."""
   with open(path, "w", newline="") as f:
     w = csv.writer(f)
-    fields = [f.name for f in dataclasses.fields(walk.Instance)]
+    fields = list(who.conditions[0].record())  # one robot layout per batch: the same fields throughout
     w.writerow(["learner", "seed", "condition", "trial", "walked_s", *fields])
     for k in range(len(who)):
-      inst = dataclasses.astuple(who.conditions[who.cond[k]])
+      inst = who.conditions[who.cond[k]].record().values()
       for t, v in enumerate(ln.curve[k]):
         if not np.isnan(v):
           w.writerow([k, who.seeds[k], who.cond[k], t + 1, f"{v:.3f}", *inst])

@@ -167,7 +167,7 @@ def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instanc
                                                     insts, saved.cfg.impl.bounds, duration, record_every, dt)
   records = []
   for i, (k, inst) in enumerate(zip(rows, insts)):
-    r = dict(learner=int(k), seed=saved.who.seeds[k], **dataclasses.asdict(inst))
+    r = dict(learner=int(k), seed=saved.who.seeds[k], **inst.record())
     r.update(results.metric_record(metrics, i))
     r.update(duration_s=seconds, engine=engine, timestep=dt)
     records.append(r)

@@ -85,12 +85,6 @@ def controller_for(model):
   return controller3d if int(model.jnt_type[0]) == mujoco.mjtJoint.mjJNT_FREE else ctl
 
 
-def failed(bounds: Bounds, qpos, qvel):
-  finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
-  out = (qvel[0] < bounds.v_low) | (qvel[0] > bounds.v_high) | (qpos[1] < bounds.z_low)
-  return out | ~finite
-
-
 def init(env: Env) -> Sim:
   return start(env.model, *controller_for(env.model).standing_start(env.geom, env.task, env.gains))
 
