@@ -3,7 +3,8 @@
   raw:   jit(vmap(scan(mjx.step))) from the standing start, replaying the torques the walk
          applied (recorded beforehand), so raw steps through the very states the walk visits.
   walk:  controller + state machine + mjx.step + failure checks + metrics under the LIP
-         heuristic (`rollout.simulate`), Spring Flamingo, S1 action.
+         heuristic (`rollout.simulate`), S1 action, of each --robot (Spring Flamingo; m2_3d:
+         M2 in 3D, its frontal plane placed by the LIP formula).
   learn: the whole training loop (`learn.batch_fns`): the above with the CMAC Q-learner
          choosing and updating every stride, trials restarting on failure.
 
@@ -14,6 +15,7 @@ with device, versions, options and command; refuses to overwrite without --overw
   python bench/throughput.py --batch 1,64,256 --steps 200             # CPU
   python bench/throughput.py --batch 1024,4096,16384,65536 --steps 500  # GPU
   python bench/throughput.py --cpu-devices 16 --batch 1,4,16,64 --kinds learn  # a CPU tail
+  python bench/throughput.py --robot spring_flamingo,m2_3d --batch 1024,16384  # planar beside 3D
 
 With --cpu-devices N the batch is split over the first min(batch, N) of N JAX CPU devices,
 as a run's tail splits its last learners over the host's cores.
@@ -42,11 +44,11 @@ from mjxbiped.robots import model_axes
 KINDS = ("raw", "walk", "learn")
 
 
-def jobs(batch: int, n_steps: int, kinds, args=None, cfg: learn.Config = learn.Config()):
-  """name → (jitted function, its arguments) for `batch` default Spring Flamingo instances
-  (or the heuristic's batch inputs `args`; `cfg`: the learner of the "learn" kind)."""
+def jobs(batch: int, n_steps: int, kinds, args=None, cfg: learn.Config = learn.Config(), robot="spring_flamingo"):
+  """name → (jitted function, its arguments) for `batch` default instances of `robot` (or the
+  heuristic's batch inputs `args`; `cfg`: the learner of the "learn" kind)."""
   if args is None:
-    args, _ = walk.heuristic_inputs([walk.Instance()] * batch)
+    args, _ = walk.heuristic_inputs([walk.Instance(robot=robot)] * batch)
   env, _ = args
   out = {}
   if "raw" in kinds:
@@ -69,7 +71,7 @@ def jobs(batch: int, n_steps: int, kinds, args=None, cfg: learn.Config = learn.C
   if "learn" in kinds:
     init, advance = learn.batch_fns(cfg, n_steps, donate=False)
     keys = jax.random.split(jax.random.key(0), batch)
-    env = env._replace(bounds=rollout.Bounds(*(jnp.full((batch,), v, jnp.float32) for v in cfg.impl.bounds)))
+    env = env._replace(bounds=walk.make_bounds(walk.Instance(robot=robot).dims, cfg.impl.bounds, batch))
     out["learn"] = (advance, (env, init(env, keys)))
   return out
 
@@ -105,6 +107,7 @@ def main():
   ap.add_argument("--kinds", default=",".join(KINDS), help=f"comma list of {', '.join(KINDS)}")
   ap.add_argument("--out", default=None, help="JSON file (default bench/results/throughput_<platform>.json)")
   ap.add_argument("--cpu-devices", type=int, default=0, help="split each batch over this many CPU devices")
+  ap.add_argument("--robot", default="spring_flamingo", help="comma list of robots, each measured at every batch")
   ap.add_argument("--overwrite", action="store_true")
   args = ap.parse_args()
   if args.cpu_devices:
@@ -119,20 +122,23 @@ def main():
   if out.exists() and not args.overwrite:
     sys.exit(f"{out} exists; pass --overwrite to replace it, or --out")
 
+  robot_names = args.robot.split(",")
+  for r in robot_names:
+    walk.Instance(robot=r).validate()
   rows = []
   print(f"device {dev.device_kind} ({dev.platform}); {args.steps} steps a call, best of {args.repeats}")
-  for b in batches:
-    fns = jobs(b, args.steps, kinds)
+  for b, robot in ((b, r) for b in batches for r in robot_names):
+    fns = jobs(b, args.steps, kinds, robot=robot)
     if args.cpu_devices:
       mesh = sharding.cpu_mesh(min(b, args.cpu_devices))
       fns = {k: (fn, sharding.put(a, mesh)) for k, (fn, a) in fns.items()}
     res = measure(fns, b, args.steps, args.repeats)
-    row = dict(batch=b, devices=min(b, args.cpu_devices) if args.cpu_devices else 1, **res)
+    row = dict(batch=b, robot=robot, devices=min(b, args.cpu_devices) if args.cpu_devices else 1, **res)
     for k in ("walk", "learn"):
       if k in res and "raw" in res:
         row[f"{k}_over_raw"] = res[k]["steps_per_s"] / res["raw"]["steps_per_s"]
     rows.append(row)
-    print(f"B={b:6d} " + "  ".join(f"{k} {r['steps_per_s']:10.4g}/s (compile {r['compile_s']:.0f} s)"
+    print(f"{robot:15s} B={b:6d} " + "  ".join(f"{k} {r['steps_per_s']:10.4g}/s (compile {r['compile_s']:.0f} s)"
                                     for k, r in res.items())
           + "".join(f"  {k}/raw {row[f'{k}_over_raw']:.2f}" for k in ("walk", "learn") if f"{k}_over_raw" in row),
           flush=True)

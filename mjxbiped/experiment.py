@@ -308,6 +308,9 @@ PRESETS = {
     # this robot at a constant 0.7 m/s (0 of 16 learners, seeds 0-15, within 100 trials).
     "s3_speed_sf": Preset("s3_speed", 64, 200, robot="spring_flamingo", step_length="0.3",
                           tile_widths=(0.25, 0.05, 1.0, 0.4), tilings=32, action_tile=9),
+    # S1 on M2 in 3D: the sagittal foot placement learned (Table II), the frontal placement by
+    # the controller's LIP formula; the default layout, as for Spring Flamingo's S1.
+    "s1_m2_3d": Preset("s1", 64, 100, robot="m2_3d", swing_time="0.3", ankle_control="on"),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.
     "robustness_grid": Preset("s1", 16, 100, robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
                               length_scale="0.85:1.15:5", ankle_control="on"),
