@@ -29,8 +29,10 @@ import pathlib
 import sys
 import time
 
+import jax
 import numpy as np
 
+from mjxbiped import kinematics3d as k3
 from mjxbiped import checkpoint, cli, plots, reference, replay, results, robots, speed, tracking, walk
 from mjxbiped import controller as ctl
 
@@ -75,7 +77,7 @@ def parse_args(argv=None):
 
 # train.py's swept options but the step length and the desired speed.
 EVAL_SWEPT = tuple(n for n in cli.SWEPT if n not in ("step_length", "desired_speed"))
-VARIANT = ("robot", "mass_scale", "length_scale")  # what --checkpoint may vary; the task is the run's
+VARIANT = ("robot", "mass_scale", "length_scale", "hip_spacing_scale")  # what --checkpoint may vary; the task is the run's
 
 
 PLOTS = ("stick_diagram.png", "time_series_start.png", "time_series.png")  # of the plotted instance
@@ -87,6 +89,8 @@ def plot_walk(one, inst, out, param_label, what, k):
   fell before its first recorded sample leaves nothing to draw: a one-line note instead (and
   no plots of an earlier run left in `out`)."""
   g = cli.geometry_of(inst)
+  if inst.dims == 3:  # the paper's figures of the sagittal plane, from the sagittal projection
+    one = one._replace(**dict(zip(("qpos", "qvel"), map(np.asarray, jax.vmap(k3.sagittal)(one.qpos, one.qvel)))))
   ts, alive = np.asarray(one.time, np.float64), np.asarray(one.alive, bool)
   n_alive = len(ts) if alive.all() else int(np.argmin(alive))  # alive is monotone
   if n_alive == 0:
@@ -112,7 +116,7 @@ def plot_walk(one, inst, out, param_label, what, k):
 def write_video(one, inst, path, seconds):
   from mjxbiped import video  # GL is touched only when a video is asked for
   try:
-    model = robots.build_model(robots.get_robot(inst.robot, inst.mass_scale, inst.length_scale))
+    model = robots.build_model(robots.get_robot(*inst.variant))
     dt = float(one.time[1] - one.time[0])
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -155,7 +159,7 @@ def main_checkpoint(args):
     given = [n for n in EVAL_SWEPT if n not in VARIANT and getattr(args, n) is not None]
     if given:
       raise ValueError(f"--{given[0].replace('_', '-')}: with --checkpoint the task is the run's; "
-                       "only --robot, --mass-scale, --length-scale and --grid vary the robot")
+                       "only --robot, --mass-scale, --length-scale, --hip-spacing-scale and --grid vary the robot")
     if args.policy is not None:
       raise ValueError("--policy: with --checkpoint the policies are the saved learners' (greedy)")
     check_common(args)
@@ -166,12 +170,12 @@ def main_checkpoint(args):
       raise ValueError(f"--grid {both[0]} and --{both[0].replace('_', '-')} both given; use one")
     swept.update(grid)
     variants = replay.sweep.product(swept) if swept else [{}]
-    for v in variants:
-      robots.get_robot(v.get("robot", "spring_flamingo"), v.get("mass_scale", 1.0), v.get("length_scale", 1.0))
     saved = replay.load(args.checkpoint, args.step)
     replay.check_uncommanded(saved.cfg)
     learners = replay.parse_learners("all" if args.learners is None else args.learners, len(saved.who))
-    insts = replay.instances(saved, learners, variants)
+    insts = replay.instances(saved, learners, variants)  # validated: robots and scales
+    if len({i.dims for i in insts}) > 1:
+      raise ValueError("--robot: planar and 3D robots cannot share a batch; replay them apart")
     args.plot_instance = args.plot_instance or 0
     if not 0 <= args.plot_instance < len(insts):
       raise ValueError(f"--plot-instance must lie in [0, {len(insts) - 1}], got {args.plot_instance}")

@@ -169,3 +169,15 @@ def hip_axes(r_body, q):
   """(3, 3): the world axes of a hip's yaw, roll and pitch joints (columns), from its joints q."""
   r_yaw = r_body @ rot_z(q[0])
   return jnp.stack([r_body[:, 2], r_yaw[:, 0], (r_yaw @ rot_x(q[1]))[:, 1]], axis=1)
+
+
+def sagittal(qpos, qvel):
+  """The sagittal projection of a 3D state in the planar layout (`kinematics`): (hip x, hip
+  height, body pitch, per leg hip pitch, knee, ankle pitch), positions and rates; the frontal
+  and transverse coordinates dropped (the paper's projection onto the sagittal plane, §III)."""
+  r = quat_mat(qpos[3:7])
+  rates = r @ qvel[3:6]
+  pick = lambda leg: leg[jnp.asarray([2, 3, 4])]
+  q = jnp.concatenate([qpos[jnp.asarray([0, 2])], rpy(r)[1:2], pick(qpos[7:13]), pick(qpos[13:19])])
+  v = jnp.concatenate([qvel[jnp.asarray([0, 2])], rates[1:2], pick(qvel[6:12]), pick(qvel[12:18])])
+  return q, v

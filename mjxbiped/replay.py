@@ -19,7 +19,7 @@ import numpy as np
 
 from mjxbiped import agent, checkpoint, experiment, learn, reference, results, rollout, sharding, speed, sweep, walk
 
-GRID_NAMES = ("mass_scale", "length_scale")
+GRID_NAMES = ("mass_scale", "length_scale", "hip_spacing_scale")
 GRID_RANGE = (0.5, 2.0)  # scale factors a robustness grid may take (models stay physical)
 
 

@@ -4,6 +4,7 @@ per-instance metric records, tables over a mass × length grid (host side, no JA
 from __future__ import annotations
 
 import csv
+import gzip
 import json
 import pathlib
 from typing import Callable, Sequence
@@ -24,6 +25,15 @@ def json_default(v):
 
 def write_json(path, obj):
   pathlib.Path(path).write_text(json.dumps(obj, indent=1, default=json_default))
+
+
+def open_csv(path):
+  """A run's CSV file for reading as text: `path`, or `path`.gz where it was kept compressed
+  (the committed records in results/)."""
+  path = pathlib.Path(path)
+  if not path.exists() and path.with_name(path.name + ".gz").exists():
+    return gzip.open(path.with_name(path.name + ".gz"), "rt", newline="")
+  return open(path, newline="")
 
 
 def write_csv(path, records: Sequence[dict], fields: Sequence[str] | None = None):

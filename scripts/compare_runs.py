@@ -14,14 +14,14 @@ import sys
 
 import numpy as np
 
-from mjxbiped import plots, stats
+from mjxbiped import plots, results, stats
 
 
 def load(run: pathlib.Path):
   summary = json.loads((run / "summary.json").read_text())
   limit = summary[0]["max_trials"]
   curves = np.full((len(summary), limit), np.nan)
-  with open(run / "learning_curves.csv") as f:
+  with results.open_csv(run / "learning_curves.csv") as f:
     for row in csv.DictReader(f):
       curves[int(row["learner"]), int(row["trial"]) - 1] = float(row["walked_s"])
   return summary, limit, curves
