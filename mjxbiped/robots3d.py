@@ -209,11 +209,4 @@ def build_model(p: Robot3D, timestep: float | None = None) -> mujoco.MjModel:
                       friction=[FRICTION, 0.005, 0.0001], solref=list(SOLREF), rgba=rgba, mass=0)
   for name in ACTUATORS:
     spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[1, 0, 0, 0, 0, 0])
-  # An oblique camera following the body, for videos of the 3D walk.
-  eye = np.array([1.4, -2.6, 0.5]) * p.length_scale  # ahead, to the right and a little above the body
-  back = eye / np.linalg.norm(eye)
-  right = np.cross([0.0, 0.0, 1.0], back)
-  right /= np.linalg.norm(right)
-  torso.add_camera(name="oblique", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, pos=list(eye),
-                   xyaxes=[*right, *np.cross(back, right)])
   return spec.compile()

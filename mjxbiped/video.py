@@ -1,4 +1,5 @@
-"""MP4 videos of recorded walks: mujoco.Renderer offscreen, a side camera tracking the hip, ffmpeg.
+"""Videos of recorded walks: mujoco.Renderer offscreen, a camera tracking the hip (from the side,
+or oblique for a 3D robot), ffmpeg for MP4, Pillow for GIF.
 
 GL backend: MUJOCO_GL if set, else EGL then OSMesa, each probed in a fresh process (PyOpenGL fixes
 its platform once per process, so a failed one cannot be swapped for another in-process). Frames are
@@ -82,26 +83,30 @@ def _renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer
 
 
 def frames(model: mujoco.MjModel, qpos: np.ndarray, width=640, height=480, distance=3.0):
-  """Yields a (height, width, 3) uint8 image per row of the (T, nq) `qpos`: a side view (from -y,
-  x to the right) whose look-at point follows the hip x at a fixed height, so hip bobbing shows."""
+  """Yields a (height, width, 3) uint8 image per row of the (T, nq) `qpos`: for a planar robot a
+  side view (from -y, x to the right), for a 3D one (a free joint) an oblique view from ahead on
+  its right; the look-at point follows the hip in x (and y in 3D) at a fixed height, so hip
+  bobbing shows."""
   qpos = np.asarray(qpos, np.float64)
+  free = model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+  z = 2 if free else 1  # the hip height's qpos index
   cam = mujoco.MjvCamera()
   cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-  cam.azimuth, cam.elevation, cam.distance = 90.0, -10.0, distance
-  cam.lookat[:] = (0.0, 0.0, 0.7 * qpos[0, 1])
+  cam.azimuth, cam.elevation, cam.distance = (135.0, -18.0, distance) if free else (90.0, -10.0, distance)
+  cam.lookat[:] = (0.0, 0.0, 0.7 * qpos[0, z])
   data = mujoco.MjData(model)
   with _renderer(model, width, height) as renderer:
     for q in qpos:
       data.qpos[:] = q
       mujoco.mj_forward(model, data)
       cam.lookat[0] = q[0]
+      if free:
+        cam.lookat[1] = q[1]
       renderer.update_scene(data, cam)
       yield renderer.render()
 
 
-def render_video(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, width=640, height=480,
-                 distance=3.0) -> pathlib.Path:
-  """Writes the (T, nq) `qpos` series as an H.264 MP4 at `fps`; never overwrites `path`."""
+def _check(model, qpos, path, fps, width, height):
   path = pathlib.Path(path)
   if path.exists():
     raise FileExistsError(f"video: {path} exists already")
@@ -110,6 +115,28 @@ def render_video(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, widt
     raise ValueError(f"video: qpos must be (T > 0, {model.nq}), got {qpos.shape}")
   if not fps > 0 or width % 2 or height % 2:
     raise ValueError(f"video: need fps > 0 and even width, height; got {fps}, {width}x{height}")
+  return path, qpos
+
+
+def render_gif(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, width=480, height=360,
+               distance=3.0) -> pathlib.Path:
+  """Writes the (T, nq) `qpos` series as a looping GIF at `fps` (Pillow, matplotlib's own
+  dependency): small enough to show in a README. Never overwrites `path`."""
+  from PIL import Image
+  path, qpos = _check(model, qpos, path, fps, width, height)
+  images = [Image.fromarray(f).quantize(colors=64) for f in frames(model, qpos, width, height, distance)]
+  path.parent.mkdir(parents=True, exist_ok=True)
+  with tempfile.TemporaryDirectory(prefix=".video.", dir=path.parent) as tmpdir:
+    tmp = os.path.join(tmpdir, path.name)
+    images[0].save(tmp, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0, optimize=True)
+    os.link(tmp, path)  # fails, rather than overwrites, if `path` appeared meanwhile
+  return path
+
+
+def render_video(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, width=640, height=480,
+                 distance=3.0) -> pathlib.Path:
+  """Writes the (T, nq) `qpos` series as an H.264 MP4 at `fps`; never overwrites `path`."""
+  path, qpos = _check(model, qpos, path, fps, width, height)
   if _ffmpeg() is None:
     raise VideoUnavailable("no MP4 encoder: imageio-ffmpeg found no ffmpeg binary; install ffmpeg "
                            "(e.g. apt-get install ffmpeg) or set IMAGEIO_FFMPEG_EXE to one")
