@@ -67,7 +67,11 @@ def stick_diagram(geometry_np: Geometry, qpos_series, time_series, path, every=0
   if n == 0:
     raise ValueError("stick_diagram: no alive samples to draw")
   t = t[:n]
-  frames = np.unique(np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, every)))
+  # The first sample of each `every`-long interval from t[0]: always an index of `t` (a search
+  # for the interval starts up to t[-1] + 1e-9 gave len(t) where rounding put the last start
+  # just past the last sample, as C MuJoCo's time, summed step by step, does).
+  bins = np.floor((t - t[0]) / every + 1e-6)
+  frames = np.flatnonzero(np.diff(bins, prepend=-1.0) > 0)
   g = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), geometry_np)
   pts = _sticks(g, np.asarray(qpos_series)[frames], LEG_INDEX[leg])
   x0, x1 = pts[..., 0].min() - 0.1, pts[..., 0].max() + 0.1

@@ -84,6 +84,18 @@ def test_eval_engine_c_replays_on_c_mujoco(tmp_path):
   assert (out / "time_series.png").stat().st_size > 0
 
 
+def test_eval_engine_c_draws_a_whole_walk(tmp_path):
+  """A C MuJoCo walk to its end is drawn too: its time, summed step by step, put the stick
+  diagram's last frame one past the samples (5 s: the last 2 s from 3.0 to 4.99999999999967)."""
+  import eval as eval_cli
+  out = tmp_path / "e"
+  eval_cli.main(["--checkpoint", str(REPO / "tests/fixtures/s1_b20_run/checkpoints"), "--learners", "0",
+                 "--duration", "5", "--engine", "c", "--out", str(out)])
+  (r,) = json.loads((out / "metrics.json").read_text())
+  assert not r["fell"] and r["engine"] == "c"
+  assert all((out / name).stat().st_size > 0 for name in eval_cli.PLOTS)
+
+
 def _study():
   spec = importlib.util.spec_from_file_location("frozen_replay_study", REPO / "scripts/frozen_replay_study.py")
   module = importlib.util.module_from_spec(spec)

@@ -38,6 +38,18 @@ def test_plots_write_png(tmp_path, fail_at):
   assert is_png(stick) and is_png(series)
 
 
+def test_stick_diagram_of_time_summed_step_by_step(tmp_path):
+  """C MuJoCo sums its time step by step: 3.0 to 4.99999999999967 s in a 5 s walk's last 2 s,
+  sampled every 10 steps. Each frame drawn is a sample (the search of the frame times gave one
+  past the last)."""
+  t = np.cumsum(np.full(2500, 0.002))[9::10]
+  t = t[t >= 3.0 - 1e-9]
+  assert len(t) == 101 and np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, 0.1))[-1] == len(t)  # the premise
+  g, rec = synthetic_record(n=len(t))
+  path = plots.stick_diagram(g, rec.qpos, t, tmp_path / "stick.png", alive=rec.alive)
+  assert is_png(path)
+
+
 def test_stick_diagram_refuses_unknown_leg(tmp_path):
   g, rec = synthetic_record()
   with pytest.raises(ValueError, match="leg"):
