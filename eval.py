@@ -191,16 +191,19 @@ def main_checkpoint(args):
 
   if "mass_scale" in swept and "length_scale" in swept:
     g2 = {n: swept[n] for n in ("mass_scale", "length_scale")}
+    ms, ls = g2["mass_scale"], g2["length_scale"]
+    tables = {robot: replay.grid_table([r for r in records if r["robot"] == robot], g2)
+              for robot in sorted({r["robot"] for r in records})}
+    speeds = [t["mean_speed_mps"] for table in tables.values() for t in table if np.isfinite(t["mean_speed_mps"])]
     rows = []
-    for robot in sorted({r["robot"] for r in records}):
-      table = replay.grid_table([r for r in records if r["robot"] == robot], g2)
+    for robot, table in tables.items():
       rows += [dict(robot=robot, **t) for t in table]
-      ms, ls = g2["mass_scale"], g2["length_scale"]
       what = f"{robot}: {table[0]['learners']} learner(s), {saved.cfg.implementation}"
       plots.grid_heatmap(table, "walking_fraction", ms, ls, out / f"robustness_walking_{robot}.png",
                          f"fraction walking {args.duration:g} s", what, vmin=0, vmax=1)
       plots.grid_heatmap(table, "mean_speed_mps", ms, ls, out / f"robustness_speed_{robot}.png",
-                         "mean speed of those walking (m/s)", what)
+                         "mean speed of those walking (m/s)", what,  # one colour scale for every robot
+                         vmin=min(speeds, default=None), vmax=max(speeds, default=None))
     results.write_csv(out / "robustness.csv", rows)
     print(f"robustness table and heatmaps in {out}")
 

@@ -226,12 +226,15 @@ def grid_plots(out, records, swept, cfg):
   """Per robot, heatmaps over the mass × length grid: median trials to target (censored) and
   the fraction of learners that reached it."""
   ms, ls = swept["mass_scale"], swept["length_scale"]
-  for robot in swept["robot"]:
-    table = results.on_grid([r for r in records if r["robot"] == robot], dict(mass_scale=ms, length_scale=ls),
-                            lambda rs: stats.describe([r["trials_to_target"] for r in rs], cfg.max_trials))
+  tables = {robot: results.on_grid([r for r in records if r["robot"] == robot], dict(mass_scale=ms, length_scale=ls),
+                                   lambda rs: stats.describe([r["trials_to_target"] for r in rs], cfg.max_trials))
+            for robot in swept["robot"]}
+  medians = [row["median"] for table in tables.values() for row in table]  # one colour scale for every robot
+  for robot, table in tables.items():
     what = f"{robot}, {cfg.implementation}, {table[0]['n']} seeds per cell"
     plots.grid_heatmap(table, "median", ms, ls, out / f"grid_trials_to_target_{robot}.png",
-                       f"median trials to 100 s (not reached: {cfg.max_trials + 1})", what, fmt="{:.0f}")
+                       f"median trials to 100 s (not reached: {cfg.max_trials + 1})", what, fmt="{:g}",
+                       vmin=min(medians), vmax=max(medians), counts=True)
     plots.grid_heatmap(table, "success", ms, ls, out / f"grid_success_{robot}.png", "fraction reaching 100 s", what,
                        vmin=0, vmax=1)
 

@@ -3,11 +3,13 @@
 `stick_diagram` is Fig. 9 (stick figure of the gait, one leg shown); `time_series` is
 Figs. 10/13 (state machine, hip height, hip speed, step length and swing parameter vs time).
 Both take numpy data as `walk.run_heuristic` records it, for one instance, and write a PNG.
+Every figure is saved through `_save`, which wraps titles and labels to the room they have.
 """
 
 from __future__ import annotations
 
 import pathlib
+import textwrap
 import warnings
 
 import jax
@@ -15,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator
 
 from mjxbiped import kinematics as kin
 from mjxbiped.robots import CONTACT_RADIUS, Geometry
@@ -28,8 +31,38 @@ def _figure(width, height):
   return fig
 
 
+def _wrap(text, renderer, room: float):
+  """Re-wraps `text` (each of its lines) until it spans at most `room` pixels along its reading
+  direction."""
+  vertical = text.get_rotation() % 180 == 90
+  span = lambda: (lambda b: b.height if vertical else b.width)(text.get_window_extent(renderer))
+  lines = text.get_text().split("\n")
+  chars = max(map(len, lines))
+  while span() > room and chars > 6:
+    chars = max(6, min(chars - 1, int(chars * room / span())))
+    text.set_text("\n".join(textwrap.fill(line, chars) for line in lines))
+
+
+def _fit_text(fig):
+  """Wraps the figure's title and labels to its width (height, for a vertical one), each axes'
+  title and x label to the axes' width and its y label to the axes' height: a long title
+  otherwise runs off the canvas or over the next panel."""
+  renderer = fig.canvas.get_renderer()
+  fig.draw_without_rendering()  # the constrained layout, to measure the axes
+  pad = 8  # px: the canvas margin constrained layout keeps
+  room = [(fig._suptitle, fig.bbox.width - 2 * pad), (fig._supxlabel, fig.bbox.width - 2 * pad),
+          (fig._supylabel, fig.bbox.height - 2 * pad)]
+  for ax in fig.axes:
+    box = ax.get_window_extent(renderer)
+    room += [(ax.title, box.width), (ax.xaxis.label, max(box.width, 60)), (ax.yaxis.label, max(box.height, 60))]
+  for text, px in room:
+    if text is not None and text.get_text():
+      _wrap(text, renderer, px)
+
+
 def _save(fig, path, title):
   fig.suptitle(title)
+  _fit_text(fig)
   path = pathlib.Path(path)
   path.parent.mkdir(parents=True, exist_ok=True)
   fig.savefig(path, dpi=120)
@@ -141,19 +174,38 @@ def _median_band(ax, c, target_s, color, label):
   ax.grid(alpha=0.3)
 
 
+def _trial_axis(ax, last: int, log: bool):
+  """Trials 1 to `last` (at least 2) with whole-number ticks; `log`: a log axis (ticks 1, 2, 5,
+  10, ...), where most learners are done within the first few of many trials."""
+  last = max(int(last), 2)
+  if log:
+    ax.set_xscale("log")
+    ticks = [m * 10 ** e for e in range(len(str(last))) for m in (1, 2, 5) if m * 10 ** e <= last]
+    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+  else:
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+  ax.set_xlim(1, last)
+
+
 def learning_curves(curves: dict, path, target_s: float, limit: int, title="Learning curves",
                     overlay_max: int = 6):
   """Figs. 5/7/8/12: seconds walked per trial, median and quartile band across seeds, per
   condition. `curves` maps a label to a (seeds, trials) array (NaN where not run); a learner
   that reached the target counts as walking it in every later trial. Up to `overlay_max`
-  conditions share one axes; more (a grid sweep) get one small panel each."""
+  conditions share one axes; more (a grid sweep) get one small panel each, on a log trial axis.
+  The trial axis ends at the last trial any learner ran."""
   title = f"{title} (band: quartiles; trial limit {limit})"
+  ran = [np.flatnonzero(~np.isnan(np.asarray(c, np.float64)).all(axis=0)) for c in curves.values()]
+  last = max((int(r[-1]) + 1 for r in ran if len(r)), default=limit)
   if len(curves) <= overlay_max:
     fig = _figure(8.0, 4.5)
     ax = fig.add_subplot()
     for i, (label, c) in enumerate(curves.items()):
       _median_band(ax, c, target_s, f"C{i}", label)
-    ax.set(xlabel="trial", ylabel="time walked (s)", xlim=(1, limit), ylim=(0, target_s * 1.05))
+    ax.set(xlabel="trial", ylabel="time walked (s)", ylim=(0, target_s * 1.05))
+    _trial_axis(ax, last, log=False)
     ax.legend(loc="upper left", fontsize="small")
     return _save(fig, path, title)
   cols = int(np.ceil(np.sqrt(len(curves))))
@@ -164,10 +216,11 @@ def learning_curves(curves: dict, path, target_s: float, limit: int, title="Lear
   for ax, (label, c) in zip(axes, curves.items()):
     _median_band(ax, c, target_s, "C0", label)
     ax.set_title(label.replace(", ", "\n"), fontsize="x-small")  # one swept value a line
-    ax.set(xlim=(1, limit), ylim=(0, target_s * 1.05))
+    ax.set(ylim=(0, target_s * 1.05))
+  _trial_axis(axes[0], last, log=True)  # shared by every panel
   for ax in axes[len(curves):]:
     ax.set_axis_off()
-  fig.supxlabel("trial")
+  fig.supxlabel("trial (log scale)")
   fig.supylabel("time walked (s): median, quartile band")
   return _save(fig, path, title)
 
@@ -186,7 +239,8 @@ def stride_sequences(log, trials, path, action_label="x_ha^f (m)", title="Action
     axes[0].step(rows[:, 1], rows[:, 2], where="post", color=f"C{i}", label=f"trial {trial}")
     axes[1].plot(rows[:, 1], rows[:, 3], ".-", color=f"C{i}", ms=3, lw=0.8)
   axes[0].set_ylabel(action_label)
-  axes[0].legend(fontsize="small", ncol=min(len(trials), 5))
+  axes[0].legend(loc="lower left", bbox_to_anchor=(0, 1), fontsize="small", ncol=min(len(trials), 6),
+                 frameon=False)  # above the axes, off the data
   axes[1].set(xlabel="time in trial (s)", ylabel="ẋ⁺ at stride start (m/s)")
   for ax in axes:
     ax.grid(alpha=0.3)
@@ -194,21 +248,25 @@ def stride_sequences(log, trials, path, action_label="x_ha^f (m)", title="Action
 
 
 def heatmap(values, xs, ys, path, xlabel: str, ylabel: str, cbar_label: str, title: str, fmt="{:.2f}",
-            vmin=None, vmax=None):
-  """A grid of values (rows: ys, columns: xs) with every cell annotated; NaN cells blank."""
+            vmin=None, vmax=None, counts=False):
+  """A grid of values (rows: ys, columns: xs) with every cell annotated; NaN cells blank.
+  `counts`: the colour bar ticks whole numbers (trials)."""
   values = np.asarray(values, np.float64)
-  fig = _figure(1.2 + 0.75 * len(xs), 1.0 + 0.55 * len(ys))
+  fig = _figure(max(4.0, 1.2 + 0.75 * len(xs)), max(3.0, 1.0 + 0.55 * len(ys)))
   ax = fig.add_subplot()
   im = ax.imshow(values, origin="lower", cmap="viridis", vmin=vmin, vmax=vmax, aspect="auto")
-  ax.set_xticks(range(len(xs)), [f"{x:.3g}" for x in xs])
-  ax.set_yticks(range(len(ys)), [f"{y:.3g}" for y in ys])
+  ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])  # 1.075, not 1.07
+  ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
   ax.set(xlabel=xlabel, ylabel=ylabel)
-  lo, hi = np.nanmin(values) if np.isfinite(values).any() else 0, np.nanmax(values) if np.isfinite(values).any() else 1
+  lo, hi = im.get_clim()  # the colour scale's, shared where vmin and vmax are given
   for (i, j), v in np.ndenumerate(values):
     if np.isfinite(v):
-      light = (v - lo) < 0.5 * (hi - lo) if hi > lo else True
+      light = not hi > lo or (v - lo) < 0.5 * (hi - lo)  # white text on the dark half
       ax.text(j, i, fmt.format(v), ha="center", va="center", fontsize="small", color="w" if light else "k")
-  fig.colorbar(im, ax=ax, label=cbar_label)
+  bar = fig.colorbar(im, ax=ax, label=cbar_label)
+  if counts:
+    bar.locator = MaxNLocator(integer=True)
+    bar.update_ticks()
   return _save(fig, path, title)
 
 

@@ -103,10 +103,8 @@ def _pct(f):
 
 
 def plot(rec_m, rec_c, i, label, path, diverge_t, window):
-  import matplotlib
-  matplotlib.use("Agg")
-  import matplotlib.pyplot as plt
-  fig, ax = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+  fig = plots._figure(9, 7)
+  ax = fig.subplots(3, 1, sharex=True)
   for rec, name, style in ((rec_m, "MJX float32", "-"), (rec_c, "C MuJoCo float64", "--")):
     t, q, v, alive = (np.asarray(getattr(rec, f))[i] for f in ("time", "qpos", "qvel", "alive"))
     keep = alive & (t <= window)
@@ -118,15 +116,13 @@ def plot(rec_m, rec_c, i, label, path, diverge_t, window):
   for a in ax:
     if diverge_t is not None and diverge_t <= window:
       a.axvline(diverge_t, color="grey", lw=0.8)
+    a.grid(alpha=0.3)
   ax[0].set_ylabel("hip height (m)")
   ax[1].set_ylabel("hip speed (m/s)")
   ax[2].set_ylabel("action per stride")
   ax[2].set_xlabel("time (s)")
   ax[0].legend(loc="lower right")
-  ax[0].set_title(label)
-  fig.tight_layout()
-  fig.savefig(path, dpi=110)
-  plt.close(fig)
+  return plots._save(fig, path, label)
 
 
 def main(argv=None):
