@@ -9,7 +9,8 @@ Swept options take a value `v`, a list `a,b,c` or a range `LO:HI:N`; several for
 Cartesian product, times --num-seeds, and all learners run as one batch (on the GPU when
 there is one). Writes DIR/config.json, summary.json (one record per learner),
 learning_curves.csv (long form), stats.json and plots. At the end every learner's final greedy
-policy walks once with learning off (summary.json: frozen_walked_s, frozen_success).
+policy walks once with learning off (summary.json: frozen_walked_s, frozen_success, and the
+regularity of that walk's gait: gait_period, gait_speed_swing_mps).
 """
 
 from __future__ import annotations
@@ -333,7 +334,8 @@ def main(argv=None):
     by_cond[condition_label(inst, swept)] = dict(
         condition=dataclasses.asdict(inst), **stats.describe(ttt, cfg.max_trials, within=90),
         mean_speed_mps=float(np.mean([records[k]["mean_speed_mps"] for k in ks if records[k]["success"]] or [np.nan])),
-        frozen_success=float(np.mean([records[k]["frozen_success"] for k in ks])) if frozen else None, learners=ks)
+        frozen_success=float(np.mean([records[k]["frozen_success"] for k in ks])) if frozen else None,
+        gait=stats.gait_tally([records[k] for k in ks]) if frozen else None, learners=ks)
     if cfg.target == "frozen":  # the same statistics of the trials to a walking frozen policy
       extra = [records[k]["trials_to_frozen"] - records[k]["trials_to_target"] for k in ks
                if records[k]["trials_to_frozen"] is not None]
@@ -351,6 +353,8 @@ def main(argv=None):
     print(f"  {label:30s} reached {cfg.target_s:g} s: {s['success']:.0%}  median {s['median']:g}  p90 {s['p90']:g} "
           f"trials (censored at {cfg.max_trials} + 1)"
           + (f"; frozen policy walks {cfg.target_s:g} s: {s['frozen_success']:.0%}" if frozen else ""))
+    if frozen and s["gait"]["measured"]:
+      print(f"  {'':30s} {stats.gait_line(s['gait'])}")
     if "frozen_target" in s:
       f = s["frozen_target"]
       print(f"  {'':30s} frozen target: {f['success']:.0%}  median {f['median']:g}  p90 {f['p90']:g} trials; "

@@ -204,8 +204,8 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
 
 def summary(cfg: learn.Config, who: Learners, ln, dt: float, frozen=None) -> list[dict]:
   """One record per learner: seed, swept values, trials_to_target (None if not reached),
-  success, with `frozen` = (seconds walked, walked the target) of its final greedy policy
-  (`replay.frozen`) frozen_walked_s and frozen_success, under the frozen target
+  success, with `frozen` (`replay.frozen`: its final greedy policy walked) frozen_walked_s,
+  frozen_success and that walk's gait_period and gait_speed_swing_mps, under the frozen target
   trials_to_frozen (None if not reached), and the last trial's walking metrics (the walking
   core's names)."""
   walking = rollout.summarize(ln.last, dt)
@@ -218,7 +218,8 @@ def summary(cfg: learn.Config, who: Learners, ln, dt: float, frozen=None) -> lis
                trials_to_target=ttt if ttt > 0 else None, success=ttt > 0, done=bool(ln.done[k]),
                trials_run=int(np.sum(~np.isnan(ln.curve[k]))), max_trials=cfg.max_trials)
     if frozen is not None:
-      rec.update(frozen_walked_s=float(frozen[0][k]), frozen_success=bool(frozen[1][k]))
+      rec.update(frozen_walked_s=float(frozen.walked_s[k]), frozen_success=bool(frozen.walks[k]),
+                 gait_period=frozen.gait_period[k], gait_speed_swing_mps=frozen.gait_speed_swing_mps[k])
     if cfg.target == "frozen":
       rec.update(trials_to_frozen=ttf if ttf > 0 else None)
     rec.update(results.metric_record(walking, k))

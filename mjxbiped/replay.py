@@ -4,20 +4,21 @@ A checkpoint's fingerprint rebuilds the run's config and learners; the CMAC of e
 learner then drives `rollout.simulate` greedily (ε = 0, ties to the first action) for every
 variant, all in one batch: evaluation instance = (learner, variant); or the same controller
 and CMAC in float64 on C MuJoCo (`reference.walk_batch`). `frozen` walks the final policies of
-a finished run's learners, learning off. Learners of a commanded speed (`s3_speed`) walk only
-under a schedule of ẋ_d: `frozen` draws them their training schedule, `tracking` lists them.
+a finished run's learners, learning off, and reads the regularity of their gaits from the last
+strides. Learners of a commanded speed (`s3_speed`) walk only under a schedule of ẋ_d: `frozen`
+draws them their training schedule, `tracking` lists them.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import agent, checkpoint, experiment, learn, reference, results, rollout, sharding, speed, sweep, walk
+from mjxbiped import agent, checkpoint, experiment, learn, reference, results, rollout, sharding, speed, stats, sweep, walk
 
 GRID_NAMES = ("mass_scale", "length_scale")
 GRID_RANGE = (0.5, 2.0)  # scale factors a robustness grid may take (models stay physical)
@@ -123,26 +124,77 @@ def walk_mjx(cfg: learn.Config, agents: agent.AgentState, insts: Sequence[walk.I
   return rollout.summarize(sharding.gather(sim.metrics), dt), (sharding.gather(rec) if every else None), n_steps * dt
 
 
+class Strides(NamedTuple):
+  """A walk's last `KEPT_STRIDES` stride starts while alive, a ring: stride j in slot j % KEPT_STRIDES."""
+
+  action: jax.Array  # the action value taken
+  speed: jax.Array  # ẋ⁺ then (m/s)
+  n: jax.Array  # stride starts while alive
+
+
+KEPT_STRIDES = 32  # more than stats.GAIT_STRIDES
+
+
+def walk_strides(action: str, policy, n_steps: int):
+  """`rollout.simulate` without a record, keeping the walk's last stride starts: a jitted
+  (env, policy params) → (final Sim, Strides), batched."""
+  def one(env, pparams):
+    def step(carry, _):
+      sim, log = carry
+      alive = sim.metrics.alive
+      sim, ev, _ = rollout.sim_step(action, policy, env, pparams, sim)
+      put, j = ev.stride_start & alive, log.n % KEPT_STRIDES
+      row = (sim.gait.param, ev.obs.speed)  # the action the stride began with
+      log = Strides(*(c.at[j].set(jnp.where(put, v, c[j])) for c, v in zip(log[:2], row)), log.n + put)
+      return (sim, log), None
+    nan = jnp.full(KEPT_STRIDES, jnp.nan, jnp.float32)
+    return jax.lax.scan(step, (rollout.init(env), Strides(nan, nan, jnp.int32(0))), None, length=n_steps)[0]
+  return jax.jit(lambda env, pparams: jax.vmap(one, in_axes=(rollout.env_axes(env), 0))(env, pparams))
+
+
+def last_strides(log: Strides, k: int) -> tuple[np.ndarray, np.ndarray]:
+  """Walker k's kept stride starts, oldest first: (actions, ẋ⁺) (host side)."""
+  n = int(log.n[k])
+  slots = (np.arange(max(n - KEPT_STRIDES, 0), n)) % KEPT_STRIDES
+  return np.asarray(log.action[k])[slots], np.asarray(log.speed[k])[slots]
+
+
+class Frozen(NamedTuple):
+  """Per learner, its final greedy policy walked frozen: seconds walked, whether it walked the
+  whole target, and the gait of a walk that did (`stats.gait_regularity` of its last strides;
+  None where it fell, and under a changing command)."""
+
+  walked_s: np.ndarray
+  walks: np.ndarray
+  gait_period: list
+  gait_speed_swing_mps: list
+
+
 def frozen(cfg: learn.Config, who: experiment.Learners, agents: agent.AgentState, devices: int | None = None,
-           commands: speed.Command | None = None):
+           commands: speed.Command | None = None) -> Frozen:
   """Every learner's final greedy policy walked for `cfg.target_s` from the standing start,
-  learning off, on the run's devices: (seconds walked, walked the whole target) per learner. A
-  commanded implementation walks under each learner's `commands` (its training schedule, drawn
-  as for its first trial)."""
+  learning off, on the run's devices. A commanded implementation walks under each learner's
+  `commands` (its training schedule, drawn as for its first trial)."""
   mesh = sharding.mesh(devices)
   n = sharding.padded_size(len(who), mesh)
   rows = np.minimum(np.arange(n), len(who) - 1)  # padded with copies of the last learner
   pick = lambda tree: jax.tree.map(lambda x: np.asarray(x)[rows], tree)
+  env, dt = walk.build_batch(who.padded(n).instances(), cfg.timestep, cfg.impl.bounds)
+  n_steps = int(round(cfg.target_s / dt))
+  log = None
   if cfg.impl.commanded:
-    env, dt = walk.build_batch(who.padded(n).instances(), cfg.timestep, cfg.impl.bounds)
-    n_steps = int(round(cfg.target_s / dt))
     cmds = speed.restart(pick(commands), True)
     fn = speed.simulate(cfg.impl.action, greedy(cfg), n_steps, 1, cfg.command.scale_step)
     sim, _ = fn(*sharding.put((env, jax.tree.map(jnp.asarray, pick(agents)), jax.tree.map(jnp.asarray, cmds)), mesh))
-    metrics = rollout.summarize(sharding.gather(sim.metrics), dt)
   else:
-    metrics, _, _ = walk_mjx(cfg, pick(agents), who.padded(n).instances(), cfg.target_s, mesh=mesh)
-  return metrics["walked_s"][:len(who)], ~metrics["fell"][:len(who)]
+    sim, log = walk_strides(cfg.impl.action, greedy(cfg), n_steps)(
+        *sharding.put((env, jax.tree.map(jnp.asarray, pick(agents))), mesh))
+    log = sharding.gather(log)
+  metrics = rollout.summarize(sharding.gather(sim.metrics), dt)
+  walks = ~metrics["fell"][:len(who)]
+  gaits = [stats.gait_regularity(*last_strides(log, k)) if log is not None and walks[k] else (None, None)
+           for k in range(len(who))]
+  return Frozen(metrics["walked_s"][:len(who)], walks, [g[0] for g in gaits], [g[1] for g in gaits])
 
 
 ENGINES = ("mjx", "c")

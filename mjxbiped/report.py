@@ -193,6 +193,17 @@ def _condition_table(run: dict) -> list[str]:
   return lines
 
 
+def _gait_regularity(run: dict) -> str:
+  """The line on the gaits of the run's frozen policies (`stats.gait_tally`)."""
+  if not any("gait_period" in r for r in run["summary"]):
+    return "Gait regularity: not measured (the run's summary predates it)."
+  t = stats.gait_tally(run["summary"])
+  if not t["measured"]:
+    return "Gait regularity: no frozen policy walked 100 s."
+  return (f"Gait of the frozen policies that walk 100 s (their last {stats.GAIT_STRIDES} strides): "
+          f"{stats.gait_line(t)}.")
+
+
 def _seeds(run: dict) -> str:
   s = run["config"]["seeds"]
   return f"{s[0]}–{s[-1]}" if len(s) > 1 else str(s[0])
@@ -249,7 +260,7 @@ def render(out: pathlib.Path) -> pathlib.Path:
     lines += [f"## {e.name}", "", f"{e.where}. Paper: {e.paper}. Seeds {_seeds(r)}, ≤ {r['limit']} trials per "
               f"learner, implementation {cfg['learn']['implementation']}.", ""]
     lines += _condition_table(r)
-    lines += [""]
+    lines += ["", _gait_regularity(r), ""]
     if e.name == "s1_limp" and "s1" in runs:
       lines += [f"Against `s1`: {_check_limp(runs)[1]}.", ""]
     figures = sorted(p.name for p in (out / e.name).glob("*.png"))
@@ -260,6 +271,9 @@ def render(out: pathlib.Path) -> pathlib.Path:
               f" ({info.get('compile_s', 0):.0f} s of it waiting on compiles); {info['total_physics_steps']:.3g} "
               "physics steps",
               f"- commit {meta.get('commit', 'unknown')}, started {meta.get('started', 'unknown')}", ""]
+    if "frozen_walk" in info:  # added to an earlier run from its checkpoint (scripts/frozen_gait.py)
+      f = info["frozen_walk"]
+      lines[-1:-1] = [f"- frozen walk and gait: added from the checkpoint by `{f['command']}` on {f['device']}, {f['date']}"]
     if info.get("stopped_early"):
       lines[-1:-1] = [f"- stopped at its wall-time limit with {info['learners'] - info['done']} learner(s) not done "
                       "(counted as not reached)"]

@@ -1,4 +1,5 @@
-"""Statistics over learners: censored trials-to-target, percentiles, one-sided tests."""
+"""Statistics over learners: censored trials-to-target, percentiles, one-sided tests; the
+regularity of a gait from its stride sequence."""
 
 from __future__ import annotations
 
@@ -29,3 +30,40 @@ def slower(a: Sequence, b: Sequence, limit: int) -> dict:
   res = stats.mannwhitneyu(censored(a, limit), censored(b, limit), alternative="greater")
   return dict(test="Mann-Whitney U, one-sided (a slower than b), censored at limit + 1",
               U=float(res.statistic), p=float(res.pvalue), n_a=len(a), n_b=len(b), limit=limit)
+
+
+GAIT_STRIDES = 24  # the last strides of a walk its gait is read from
+MAX_PERIOD = 8  # the longest cycle looked for: 24 strides hold it twice over and more
+
+
+def gait_regularity(action, speed, strides: int = GAIT_STRIDES, max_period: int = MAX_PERIOD,
+                    speed_tol: float = 0.01) -> tuple[int | None, float | None]:
+  """A walk's gait from its stride starts in order (the action taken, ẋ⁺ in m/s), over the last
+  `strides`: (period, swing). The period is the smallest p ≤ `max_period` with every stride the
+  same action as the one p before and its ẋ⁺ within `speed_tol`, 0 if none (irregular); the
+  swing is the median stride-to-stride |ẋ⁺_k − ẋ⁺_k−1|. (None, None) with fewer strides."""
+  a, v = (np.asarray(x, np.float64)[-strides:] for x in (action, speed))
+  if len(a) < strides:
+    return None, None
+  swing = float(np.median(np.abs(np.diff(v))))
+  for p in range(1, max_period + 1):
+    if np.all(np.abs(a[p:] - a[:-p]) < 1e-6) and np.all(np.abs(v[p:] - v[:-p]) <= speed_tol):
+      return p, swing
+  return 0, swing
+
+
+def gait_tally(records: Sequence[dict]) -> dict:
+  """Over the records that measured a gait (`gait_period` not None): how many, how many of
+  period 1, 2, a longer cycle (3 to MAX_PERIOD strides) or none, and their median swing."""
+  got = [r for r in records if r.get("gait_period") is not None]
+  periods = [r["gait_period"] for r in got]
+  return dict(measured=len(got), period_1=periods.count(1), period_2=periods.count(2),
+              longer_cycle=sum(p > 2 for p in periods), irregular=periods.count(0),
+              speed_swing_median_mps=float(np.median([r["gait_speed_swing_mps"] for r in got])) if got else None)
+
+
+def gait_line(tally: dict) -> str:
+  """`gait_tally` in words, as train.py prints it and the report states it."""
+  return (f"period-1 gait: {tally['period_1']} of {tally['measured']} learners; median stride-to-stride speed swing "
+          f"{tally['speed_swing_median_mps']:.3f} m/s (period 2: {tally['period_2']}, a cycle of 3–{MAX_PERIOD} strides: "
+          f"{tally['longer_cycle']}, none: {tally['irregular']})")

@@ -17,6 +17,8 @@ import importlib.util
 import json
 import pathlib
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -35,12 +37,16 @@ def both():
   return {e: replay.evaluate(saved, LEARNERS, insts, DURATION, record_every=1, engine=e) for e in ("mjx", "c")}
 
 
+def stride_starts(rec, i):
+  """The samples that begin a stride while alive: the first, then each single support (paper
+  states 5/6) after a hand-over (7/8)."""
+  s, alive = np.asarray(rec.state[i]), np.asarray(rec.alive[i])
+  return [j for j in [0] + [j for j in range(1, len(s)) if s[j] in (5, 6) and s[j - 1] in (7, 8)] if alive[j]]
+
+
 def stride_actions(rec, i):
-  """The action of each stride begun while alive: the first sample, then each single support
-  (paper states 5/6) after a hand-over (7/8)."""
-  s, p, alive = np.asarray(rec.state[i]), np.asarray(rec.param[i]), np.asarray(rec.alive[i])
-  starts = [0] + [j for j in range(1, len(s)) if s[j] in (5, 6) and s[j - 1] in (7, 8)]
-  return [float(p[j]) for j in starts if alive[j]]
+  """The action of each stride begun while alive."""
+  return [float(np.asarray(rec.param[i])[j]) for j in stride_starts(rec, i)]
 
 
 def test_c_replay_is_float64_c_mujoco(both):
@@ -69,6 +75,23 @@ def test_c_replay_agrees_with_mjx_over_the_first_strides(both):
   assert rm[1]["fell"] and rc[1]["fell"] and abs(rm[1]["walked_s"] - rc[1]["walked_s"]) < 0.01
   assert not rm[0]["fell"] and not rc[0]["fell"]
   assert rm[0]["walked_s"] == rc[0]["walked_s"] == pytest.approx(DURATION)
+
+
+def test_frozen_walk_keeps_its_strides(both):
+  """The closing frozen walk (`replay.walk_strides`) keeps each stride start while alive: the
+  action the recorded walk shows and ẋ⁺, the hip speed of the state the stride began from (the
+  sample before its first; the standing start's 0.4 m/s for the first stride)."""
+  saved = replay.load(REPO / "tests/fixtures/s1_b20_run/checkpoints")
+  env, dt = walk.build_batch(replay.instances(saved, LEARNERS, [{}]), saved.cfg.timestep, saved.cfg.impl.bounds)
+  agents = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[LEARNERS]), saved.agents)
+  fn = replay.walk_strides(saved.cfg.impl.action, replay.greedy(saved.cfg), int(round(DURATION / dt)))
+  _, log = jax.device_get(fn(env, agents))
+  rec = both["mjx"][1]
+  for i in range(len(LEARNERS)):
+    actions, speeds = replay.last_strides(log, i)
+    assert list(actions) == stride_actions(rec, i) and len(actions) == 2
+    before = [0.4] + [float(np.asarray(rec.qvel[i])[j - 1, 0]) for j in stride_starts(rec, i)[1:]]
+    np.testing.assert_allclose(speeds, before, atol=1e-5)
 
 
 def test_eval_engine_c_replays_on_c_mujoco(tmp_path):

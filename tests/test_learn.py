@@ -213,19 +213,20 @@ def test_summary_records(trained, tmp_path):
 @pytest.fixture(scope="module")
 def frozen_target(trained):
   """The same learners under target "frozen", and the final greedy policies of both runs
-  walked with learning off (`replay.frozen`, one batch): (learner batch, info, (walked,
-  walks) of the paper run's policies, of this run's)."""
+  walked with learning off (`replay.frozen`, one batch): (learner batch, info, the paper run's
+  replay.Frozen, this run's)."""
   ln, info = REAL_RUN(dataclasses.replace(CFG, target="frozen"), WHO, chunk_s=CHUNK_S)
   twice = experiment.Learners(WHO.conditions, WHO.cond * 2, WHO.seeds * 2)
   agents = jax.tree.map(lambda a, b: np.concatenate([a, b]), trained[0].agent, ln.agent)
-  walked, walks = replay.frozen(CFG, twice, agents)
-  n = len(WHO)
-  return ln, info, (walked[:n], walks[:n]), (walked[n:], walks[n:])
+  both = replay.frozen(CFG, twice, agents)
+  half = lambda part: replay.Frozen(*(x[part] for x in both))
+  return ln, info, half(slice(len(WHO))), half(slice(len(WHO), None))
 
 
 def test_frozen_target_finishes_at_or_after_the_papers_count(trained, frozen_target):
   paper, _, _ = trained
-  ln, info, (_, paper_walks), (_, walks) = frozen_target
+  ln, info, paper_frozen, frozen = frozen_target
+  paper_walks, walks = paper_frozen.walks, frozen.walks
   ttt, ttf = np.asarray(ln.trials_to_target), np.asarray(ln.trials_to_frozen)
   # The paper's count stays: the same learning trials up to the first that walks the target.
   np.testing.assert_array_equal(ttt, paper.trials_to_target)
@@ -264,7 +265,7 @@ def test_further_frozen_starts_finish_at_or_after_the_nominal_one(frozen_target)
   dvs, n_c = starts, len(WHO.conditions)
   shifted = tuple(dataclasses.replace(c, initial_speed=c.initial_speed + dv) for dv in dvs for c in WHO.conditions)
   who = experiment.Learners(shifted, tuple(c + j * n_c for j in range(len(dvs)) for c in WHO.cond), WHO.seeds * len(dvs))
-  _, walks = replay.frozen(CFG, who, jax.tree.map(lambda a: np.concatenate([a] * len(dvs)), ln.agent))
+  walks = replay.frozen(CFG, who, jax.tree.map(lambda a: np.concatenate([a] * len(dvs)), ln.agent)).walks
   np.testing.assert_array_equal(walks.reshape(len(dvs), -1)[:, ttf > 0], True)
 
 
@@ -281,8 +282,9 @@ def test_summary_records_the_frozen_policy(frozen_target):
   for k, r in enumerate(records):
     ttf = int(ln.trials_to_frozen[k])
     assert r["trials_to_frozen"] == (ttf or None)
-    assert r["frozen_success"] == bool(frozen[1][k]) and r["frozen_walked_s"] == pytest.approx(frozen[0][k])
+    assert r["frozen_success"] == bool(frozen.walks[k]) and r["frozen_walked_s"] == pytest.approx(frozen.walked_s[k])
     assert r["frozen_success"] == (r["frozen_walked_s"] >= TARGET_S - 1e-6)
+    assert r["gait_period"] is r["gait_speed_swing_mps"] is None  # 5 s: fewer strides than a gait is read from
 
 
 # --- refused before compiling -----------------------------------------------------------------

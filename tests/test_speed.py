@@ -245,7 +245,7 @@ def test_frozen_walk_is_the_first_trials_schedule_walked_greedily(saved_run):
   _, ln, dt = experiment.setup(cfg, who)
   every_stride = speed.drawn(dataclasses.replace(cfg.command, every=1))  # so that 1.75 s see several commands
   cmds = jax.device_get(ln.command._replace(schedule=jax.tree.map(lambda c: jnp.stack([c, c]), every_stride)))
-  walked, walks = replay.frozen(cfg, who, saved.agents, commands=cmds)
+  walked, walks, *_ = replay.frozen(cfg, who, saved.agents, commands=cmds)
   assert not walks.any() and walked[0] > 1.0  # learner 0 walks 1.75 s
   seconds = SECONDS  # past learner 0's fall; the shapes of mjx_walks, whose programs are cached
   assert walked[0] < seconds
