@@ -125,7 +125,7 @@ def figure(panels: dict, seconds: dict, path, title: str):
   the end of the lines). `panels[(policy, schedule)]` = (strides, label)."""
   schedule_names = list(seconds)
   policies_ = list(dict.fromkeys(p for p, _ in panels))
-  fig = plots._figure(4.2 * len(schedule_names), 2.3 * len(policies_))
+  fig = plots._figure(max(6.0, 4.2 * len(schedule_names)), 2.3 * len(policies_) + 0.4)
   axes = fig.subplots(len(policies_), len(schedule_names), squeeze=False, sharey=True)
   for i, pol in enumerate(policies_):
     for j, name in enumerate(schedule_names):
@@ -145,7 +145,8 @@ def figure(panels: dict, seconds: dict, path, title: str):
         ax.set_ylabel("hip speed (m/s)")
       if i == len(policies_) - 1:
         ax.set_xlabel("time (s)")
-  axes[0, 0].legend(loc="lower right", fontsize="x-small")
+  handles, labels = axes[0, 0].get_legend_handles_labels()
+  fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize="small", frameon=False)  # off the data
   return plots._save(fig, path, title)
 
 
