@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator
 
@@ -174,14 +175,18 @@ def _median_band(ax, c, target_s, color, label):
   ax.grid(alpha=0.3)
 
 
+def _log_ticks(lo: float, hi: float) -> list[int]:
+  """1, 2, 5, 10, 20, ... within [lo, hi]: whole-number ticks of a log axis."""
+  return [m * 10 ** e for e in range(len(str(int(hi)))) for m in (1, 2, 5) if lo <= m * 10 ** e <= hi]
+
+
 def _trial_axis(ax, last: int, log: bool):
-  """Trials 1 to `last` (at least 2) with whole-number ticks; `log`: a log axis (ticks 1, 2, 5,
-  10, ...), where most learners are done within the first few of many trials."""
+  """Trials 1 to `last` (at least 2) with whole-number ticks; `log`: a log axis, where most
+  learners are done within the first few of many trials."""
   last = max(int(last), 2)
   if log:
     ax.set_xscale("log")
-    ticks = [m * 10 ** e for e in range(len(str(last))) for m in (1, 2, 5) if m * 10 ** e <= last]
-    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    ax.xaxis.set_major_locator(FixedLocator(_log_ticks(1, last)))
     ax.xaxis.set_minor_locator(NullLocator())
     ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
   else:
@@ -250,23 +255,25 @@ def stride_sequences(log, trials, path, action_label="x_ha^f (m)", title="Action
 def heatmap(values, xs, ys, path, xlabel: str, ylabel: str, cbar_label: str, title: str, fmt="{:.2f}",
             vmin=None, vmax=None, counts=False):
   """A grid of values (rows: ys, columns: xs) with every cell annotated; NaN cells blank.
-  `counts`: the colour bar ticks whole numbers (trials)."""
+  `counts` (trials, ≥ 1): a log colour scale ticked in whole numbers, so that 2 and 12 trials
+  differ as much in colour beside 101 as they do in a map without it."""
   values = np.asarray(values, np.float64)
   fig = _figure(max(4.0, 1.2 + 0.75 * len(xs)), max(3.0, 1.0 + 0.55 * len(ys)))
   ax = fig.add_subplot()
-  im = ax.imshow(values, origin="lower", cmap="viridis", vmin=vmin, vmax=vmax, aspect="auto")
+  scale = dict(norm=LogNorm(vmin, vmax)) if counts else dict(vmin=vmin, vmax=vmax)
+  im = ax.imshow(values, origin="lower", cmap="viridis", aspect="auto", **scale)
   ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])  # 1.075, not 1.07
   ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
   ax.set(xlabel=xlabel, ylabel=ylabel)
-  lo, hi = im.get_clim()  # the colour scale's, shared where vmin and vmax are given
   for (i, j), v in np.ndenumerate(values):
     if np.isfinite(v):
-      light = not hi > lo or (v - lo) < 0.5 * (hi - lo)  # white text on the dark half
+      light = not im.norm(v) >= 0.5  # white text on the dark half of the colour scale
       ax.text(j, i, fmt.format(v), ha="center", va="center", fontsize="small", color="w" if light else "k")
   bar = fig.colorbar(im, ax=ax, label=cbar_label)
   if counts:
-    bar.locator = MaxNLocator(integer=True)
-    bar.update_ticks()
+    lo, hi = im.get_clim()
+    bar.set_ticks(_log_ticks(lo, hi), labels=[f"{t:g}" for t in _log_ticks(lo, hi)])
+    bar.minorticks_off()
   return _save(fig, path, title)
 
 
