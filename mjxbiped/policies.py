@@ -46,6 +46,7 @@ class LateralParams(NamedTuple):
   omega: jax.Array  # sqrt(g / desired hip height)
   horizon: jax.Array  # predicted time from stride start to touch-down (s)
   offset: jax.Array  # b: how far outside the predicted capture point the foot lands (m)
+  gain: jax.Array  # on the capture point's offset ẏ/ω (robots3d.Gains3D.k_capture)
 
 
 def lateral_params(g, gains, swing_time) -> LateralParams:
@@ -55,7 +56,7 @@ def lateral_params(g, gains, swing_time) -> LateralParams:
   b = (w/2)(1 − tanh(ωT/2)) outside the capture point. T is the sagittal LIP's horizon."""
   omega = jnp.sqrt(kin.G / g.hip_height)
   horizon = swing_time + gains.lift / gains.v_descend + gains.handover
-  return LateralParams(omega=omega, horizon=horizon,
+  return LateralParams(omega=omega, horizon=horizon, gain=gains.k_capture,
                        offset=g.step_width / 2 * (1 - jnp.tanh(omega * horizon / 2)))
 
 
@@ -65,4 +66,4 @@ def lateral_placement(p: LateralParams, obs) -> jax.Array:
   y0 = obs.lateral_offset  # hip centre relative to the stance ankle, toward the swing side
   wt = p.omega * p.horizon
   v_hat = obs.lateral_speed * jnp.cosh(wt) + y0 * p.omega * jnp.sinh(wt)
-  return v_hat / p.omega + p.offset
+  return p.gain * v_hat / p.omega + p.offset

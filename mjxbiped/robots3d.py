@@ -65,7 +65,8 @@ class Gains3D(NamedTuple):
   k_side: float  # ... clipped to ±K M g (foot width / 2), eq. 5–6 across the foot
   k_foot_roll: float  # foot-level PD on the absolute foot roll, swing and stance (N m/rad) ...
   b_foot_roll: float  # ... (N m s/rad): below 2 I/dt for the foot's small roll inertia
-  step_width: float  # the frontal LIP placement's desired step width, at length scale 1 (m)
+  step_width: float  # the frontal LIP placement's desired step width, at length scale 1 (m) ...
+  k_capture: float  # ... and its gain on the predicted capture point's offset ẏ/ω (1: the LIP's)
   descent_ramp: float  # s over which the swing foot's descent reaches v_descend (`controller.swing_height`)
   # transverse plane
   k_yaw: float  # stance: rotational spring on body yaw (N m/rad) ...
@@ -113,7 +114,7 @@ class Robot3D(robots.Robot):
 M2_3D = Robot3D(
     name="m2_3d", gains=Gains3D(*robots.M2.gains, k_roll=1019.0, b_roll=56.0, b_ankle_roll=0.0, k_side=0.5,
                                 k_foot_roll=50.0, b_foot_roll=0.3,
-                                step_width=0.184, descent_ramp=0.05, k_yaw=300.0, b_yaw=30.0, k_foot_yaw=50.0, b_foot_yaw=2.0),
+                                step_width=0.184, k_capture=1.0, descent_ramp=0.05, k_yaw=300.0, b_yaw=30.0, k_foot_yaw=50.0, b_foot_yaw=2.0),
     lip=robots.M2.lip,
     **{f.name: getattr(robots.M2, f.name) for f in dataclasses.fields(robots.Robot)
        if f.name not in ("name", "gains", "lip")},

@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))  # train.py, beside scripts/
 import train  # noqa: E402
-from mjxbiped import cli, learn, plots  # noqa: E402
+from mjxbiped import cli, learn, plots, results  # noqa: E402
 
 
 def main(argv=None):
@@ -30,7 +30,7 @@ def main(argv=None):
   summary = json.loads((run / "summary.json").read_text())
   conditions = json.loads((run / "stats.json").read_text())["conditions"]
   curve = np.full((len(summary), cfg.max_trials), np.nan)
-  with open(run / "learning_curves.csv") as f:
+  with results.open_csv(run / "learning_curves.csv") as f:
     for row in csv.DictReader(f):
       curve[int(row["learner"]), int(row["trial"]) - 1] = float(row["walked_s"])
   plots.learning_curves({label: curve[c["learners"]] for label, c in conditions.items()}, run / "learning_curves.png",
