@@ -49,7 +49,8 @@ def parse_args(argv=None):
   ap.add_argument("--learners", default=None, help="all (default), or learner indices i,j,... of the checkpoint")
   ap.add_argument("--grid", nargs="+", default=None, metavar="NAME=VALUES",
                   help="robustness grid, e.g. mass_scale=0.7:1.3:7 length_scale=0.85:1.15:7")
-  ap.add_argument("--video", default=None, metavar="FILE.mp4", help="render the plotted instance's walk")
+  ap.add_argument("--video", default=None, metavar="FILE.mp4",
+                  help="render the plotted instance's walk: an MP4, or a GIF if FILE ends in .gif")
   ap.add_argument("--video-seconds", type=float, default=None,
                   help="seconds of the walk the video shows, from the start (default 10)")
   ap.add_argument("--duration", type=float, default=None,
@@ -81,6 +82,7 @@ VARIANT = ("robot", "mass_scale", "length_scale", "hip_spacing_scale")  # what -
 
 
 PLOTS = ("stick_diagram.png", "time_series_start.png", "time_series.png")  # of the plotted instance
+FRONTAL = "frontal_start.png"  # a 3D robot's frontal plane, over the start
 
 
 def plot_walk(one, inst, out, param_label, what, k):
@@ -89,7 +91,14 @@ def plot_walk(one, inst, out, param_label, what, k):
   fell before its first recorded sample leaves nothing to draw: a one-line note instead (and
   no plots of an earlier run left in `out`)."""
   g = cli.geometry_of(inst)
-  if inst.dims == 3:  # the paper's figures of the sagittal plane, from the sagittal projection
+  frontal = []
+  if inst.dims == 3:  # the frontal plane's figure, and the paper's of the sagittal plane from its projection
+    ts = np.asarray(one.time, np.float64)
+    if not np.asarray(one.alive, bool)[:1].all():
+      (out / FRONTAL).unlink(missing_ok=True)
+    else:
+      frontal = [plots.frontal_series(g, cli.window(one, 0.0, SERIES_WINDOW), out / FRONTAL,
+                                      title=f"{inst.robot}, {what}, frontal plane, 0–{min(SERIES_WINDOW, ts[-1]):.0f} s").name]
     one = one._replace(**dict(zip(("qpos", "qvel"), map(np.asarray, jax.vmap(k3.sagittal)(one.qpos, one.qvel)))))
   ts, alive = np.asarray(one.time, np.float64), np.asarray(one.alive, bool)
   n_alive = len(ts) if alive.all() else int(np.argmin(alive))  # alive is monotone
@@ -110,7 +119,7 @@ def plot_walk(one, inst, out, param_label, what, k):
     written.append(plots.time_series(cli.window(one, a, b), out / name, desired_speed=inst.desired_speed,
                                      desired_hip_height=float(g.hip_height), param_label=param_label,
                                      title=f"{inst.robot}, {what}, {a:.0f}–{min(b, end):.0f} s"))
-  return [p.name for p in written]
+  return [p.name for p in written] + frontal
 
 
 def write_video(one, inst, path, seconds):
@@ -121,7 +130,12 @@ def write_video(one, inst, path, seconds):
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.unlink(missing_ok=True)  # only reached when it was refused or --overwrite given
-    video.render_video(model, np.asarray(cli.window(one, 0.0, seconds).qpos), path, fps=1.0 / dt)
+    qpos = np.asarray(cli.window(one, 0.0, seconds).qpos)
+    if path.suffix.lower() == ".gif":  # a README's size: at most 25 frames a second
+      every = max(1, int(np.ceil(1.0 / (25 * dt))))
+      video.render_gif(model, qpos[::every], path, fps=1.0 / (every * dt))
+    else:
+      video.render_video(model, qpos, path, fps=1.0 / dt)
     print(f"video in {path}")
   except video.VideoUnavailable as e:
     print(f"eval.py: no video: {e}")

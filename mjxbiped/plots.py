@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator
 
 from mjxbiped import kinematics as kin
+from mjxbiped import kinematics3d as k3
 from mjxbiped.robots import CONTACT_RADIUS, Geometry
 
 LEG_INDEX = {"right": 0, "left": 1}
@@ -157,6 +158,36 @@ def time_series(rec_one, path, desired_speed, desired_hip_height, param_label="x
     ax.grid(alpha=0.3)
   axes[-1].set(xlabel="time (s)", xlim=(t[0], t[-1]))
   return _save(fig, path, title if n == len(t) else f"{title} (failed at {t[n]:.2f} s)")
+
+
+def frontal_series(geometry_np, rec_one, path, title="The frontal plane"):
+  """The frontal plane of a 3D walk (one instance, as `walk.run_heuristic` records it): lateral
+  hip speed and body roll against time, and the step width (the ankles' distance along y) of
+  each stride at its touch-down (state 5 → 7 or 6 → 8)."""
+  t, alive = np.asarray(rec_one.time, np.float64), np.asarray(rec_one.alive, bool)
+  n = _alive_prefix(alive, len(t))
+  if n == 0:
+    raise ValueError("frontal_series: no alive samples to draw")
+  g = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), geometry_np)
+  q = jnp.asarray(np.asarray(rec_one.qpos)[:n], jnp.float32)
+  roll = np.asarray(jax.vmap(lambda x: k3.rpy(k3.quat_mat(x[3:7]))[0])(q))
+  ankles_y = np.asarray(jax.vmap(lambda x: jnp.stack([leg.ankle[1] for leg in k3.legs(g, x)]))(q))
+  state = np.asarray(rec_one.state)[:n]
+  landed = np.flatnonzero(np.isin(state[1:], (7, 8)) & ~np.isin(state[:-1], (7, 8))) + 1
+  fig = _figure(8, 6.5)
+  axes = fig.subplots(3, 1, sharex=True)
+  axes[0].plot(t[:n], np.asarray(rec_one.qvel)[:n, 1], color="k", lw=1)
+  axes[0].set_ylabel("lateral hip\nspeed ẏ (m/s)")
+  axes[1].plot(t[:n], np.degrees(roll), color="k", lw=1)
+  axes[1].set_ylabel("body roll (°)")
+  axes[2].plot(t[landed], np.abs(ankles_y[landed, 0] - ankles_y[landed, 1]), "o-", color="k", ms=3, lw=0.8)
+  axes[2].axhline(float(g.step_width), color="tab:blue", ls="--", lw=1, label="desired")
+  axes[2].set_ylabel("step width (m)")
+  axes[2].legend(loc="lower right", fontsize=8)
+  axes[2].set_xlabel("time (s)")
+  for ax in axes:
+    ax.grid(alpha=0.3)
+  return _save(fig, path, title)
 
 
 def _median_band(ax, c, target_s, color, label):
