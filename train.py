@@ -84,6 +84,9 @@ def parser(suppress: bool = False):
                   help="CMAC tiling offsets the seed draws: random (each tiling its own) or lattice "
                        "(Albus's regular displacements, the whole lattice shifted)")
   ap.add_argument("--timestep", type=float, default=None, help="physics time step in s (default 0.002)")
+  ap.add_argument("--frontal", choices=learn.FRONTAL_MODES, default=None,
+                  help="a 3D robot's frontal placement: formula (default), the controller's LIP capture point; "
+                       "learned, a second CMAC Q-learner beside the sagittal one")
   ap.add_argument("--target", choices=learn.TARGETS, default=None,
                   help="when a learner is done: paper (default), at its first trial walking 100 s; frozen, "
                        "once an evaluation trial after such a trial (greedy, learning off) walks 100 s too")
@@ -198,10 +201,12 @@ def resolve(args):
                      initial_q=base.initial_q if opt["initial_q"] is None else opt["initial_q"],
                      offsets=opt["offsets"] or base.offsets,
                      timestep=base.timestep if opt["timestep"] is None else opt["timestep"],
-                     target=opt.get("target") or base.target,
+                     target=opt.get("target") or base.target, frontal=opt.get("frontal") or base.frontal,
                      frozen_starts=value.get("frozen_starts", ())).validate()
   ns = argparse.Namespace(**{n: str(opt[n]) for n in cli.SWEPT if opt[n] is not None})
   conditions, swept = cli.instances_from_args(ns)
+  if cfg.frontal == "learned" and any(c.dims == 2 for c in conditions):
+    raise ValueError("--frontal learned: the frontal plane is a 3D robot's (m2_3d); the planar robots have none")
   who = experiment.Learners.grid(conditions, 1 if opt["num_seeds"] is None else opt["num_seeds"], args.first_seed)
   if not 0 <= args.log_learner < len(who):
     raise ValueError(f"--log-learner must lie in [0, {len(who) - 1}], got {args.log_learner}")
@@ -285,7 +290,7 @@ def main(argv=None):
         f"({dev.device_kind})", flush=True)
   if not args.resume and lead:
     results.write_json(out / "config.json", dict(
-        preset=args.preset, options=opt, learn=dataclasses.asdict(cfg), implementation=dataclasses.asdict(cfg.impl),
+        preset=args.preset, options=opt, learn=cfg.record(), implementation=dataclasses.asdict(cfg.impl),
         conditions=[c.record() for c in who.conditions], seeds=sorted(set(who.seeds)),
         seed_varies=f"CMAC tiling offsets ({cfg.offsets}), from fold_in(key(base_seed), seed)",
         device=f"{dev.platform} ({dev.device_kind})", versions=checkpoint.versions()))
@@ -315,7 +320,7 @@ def main(argv=None):
   t = time.perf_counter()
   if args.frozen_walk == "on":
     print(f"walking every final greedy policy {cfg.target_s:g} s with learning off ...", flush=True)
-  frozen = replay.frozen(cfg, who, ln.agent, args.devices, ln.command) if args.frozen_walk == "on" else None
+  frozen = replay.frozen(cfg, who, learn.policy_state(cfg, ln), args.devices, ln.command) if args.frozen_walk == "on" else None
   info["frozen_walk_wall_s"] = time.perf_counter() - t
   records = experiment.summary(cfg, who, ln, info["dt"], frozen)
   if jax.process_count() > 1:  # each process's share: the learners on its devices

@@ -124,12 +124,19 @@ def body_state(qpos, qvel):
   return r, k3.rpy(r), r @ qvel[3:6]
 
 
-def failed(bounds: Bounds3D, qpos, qvel):
+def failed_planes(bounds: Bounds3D, qpos, qvel):
+  """(sagittal failure: eq. 3's bounds, frontal failure: roll or lateral speed); a state that is
+  not finite fails both."""
   finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
   roll = k3.rpy(k3.quat_mat(qpos[3:7]))[0]
-  out = (qvel[0] < bounds.v_low) | (qvel[0] > bounds.v_high) | (qpos[Z] < bounds.z_low)
-  out = out | (jnp.abs(roll) > bounds.roll) | (jnp.abs(qvel[1]) > bounds.lateral_speed)
-  return out | ~finite
+  sagittal = (qvel[0] < bounds.v_low) | (qvel[0] > bounds.v_high) | (qpos[Z] < bounds.z_low)
+  frontal = (jnp.abs(roll) > bounds.roll) | (jnp.abs(qvel[1]) > bounds.lateral_speed)
+  return sagittal | ~finite, frontal | ~finite
+
+
+def failed(bounds: Bounds3D, qpos, qvel):
+  sagittal, frontal = failed_planes(bounds, qpos, qvel)
+  return sagittal | frontal
 
 
 def _pick(i, pair):

@@ -55,7 +55,7 @@ class Learners:
 def fingerprint(cfg: learn.Config, who: Learners, base_seed: int, chunk_steps: int, batch: int | None = None) -> dict:
   """What makes a run: a checkpoint resumes only the run with the same fingerprint. `batch`:
   the learners padded to a multiple of the devices (len(who) on one device)."""
-  return dict(learn=dataclasses.asdict(cfg), conditions=[c.record() for c in who.conditions],
+  return dict(learn=cfg.record(), conditions=[c.record() for c in who.conditions],
               cond=list(who.cond), seeds=list(who.seeds), base_seed=base_seed, chunk_steps=chunk_steps,
               batch=len(who) if batch is None else batch)
 
@@ -260,6 +260,7 @@ class Preset:
   action_tile: int | tuple[int, ...] | None = None  # a tuple cycles over the tilings
   speed_step: str | None = None
   initial_q: float | None = None
+  frontal: str | None = None
 
   def options(self) -> dict:
     """The options set, as config.json records them (a tuple as its command-line list a,b,c)."""
@@ -312,6 +313,8 @@ PRESETS = {
     # S1 on M2 in 3D: the sagittal foot placement learned (Table II), the frontal placement by
     # the controller's LIP formula; the default layout, as for Spring Flamingo's S1.
     "s1_m2_3d": Preset("s1", 64, 100, robot="m2_3d", swing_time="0.3", ankle_control="on"),
+    # ... and both planes learned from scratch: the frontal placement by a second learner.
+    "s1_m2_3d_frontal": Preset("s1", 64, 200, robot="m2_3d", swing_time="0.3", ankle_control="on", frontal="learned"),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.
     "robustness_grid": Preset("s1", 16, 100, robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
                               length_scale="0.85:1.15:5", ankle_control="on"),

@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import agent, cmac
+from mjxbiped import agent, cmac, controller3d
 from mjxbiped import controller as ctl
 from mjxbiped import robots, rollout, speed
 
@@ -58,6 +58,16 @@ IMPLEMENTATIONS = {
 
 TARGETS = ("paper", "frozen")
 
+# The frontal plane's learner on a 3D robot (controller3d): the swing foot's lateral end
+# position outward from the hip centre, chosen once per stride from (ẏ⁺, hip − stance ankle
+# along y), both toward the swing side; eq. 3's delayed reward over the frontal plane's own
+# bounds (body roll, lateral speed: controller3d.FRONTAL_BOUNDS), farsighted as S1–S2. Each
+# plane's learner is punished by its own plane's failures only (with the frontal formula, the
+# sagittal learner by both planes': the formula cannot learn, the sagittal learner can avoid the
+# states where it fails).
+FRONTAL = Implementation("lateral", _grid(0.0, 0.30, 0.02), rollout.S1_BOUNDS, -1.0, 0.9, False)
+FRONTAL_MODES = ("formula", "learned")  # the frontal placement: the controller's LIP formula, or a learner
+
 
 @dataclasses.dataclass(frozen=True)
 class CmacLayout:
@@ -69,6 +79,12 @@ class CmacLayout:
   width: tuple[float, ...] = (0.5, 0.1, 1.0)  # l_step⁺ effectively unused: one tile
   action_tile: int | tuple[int, ...] = 14  # actions per tile along the action (of 21 for S1); a tuple cycles over tilings
   n_tilings: int = 16
+
+
+# The frontal learner's tile coding of (ẏ⁺, lateral offset) and its 16 placements (0.02 m
+# apart): ẏ⁺ tiles 0.2 m/s over ±0.8 (the failure bound), offsets 0.05 m over −0.1–0.3 m, 8
+# placements (0.16 m) per action tile, so a failure lowers half of them at once.
+FRONTAL_CMAC = CmacLayout(low=(-0.8, -0.1), high=(0.8, 0.3), width=(0.2, 0.05), action_tile=8, n_tilings=16)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +113,10 @@ class Config:
   # walks off the one float32 trajectory it was learned on (results/frozen_replay).
   frozen_starts: tuple[float, ...] = ()
   command: speed.Drawn = speed.Drawn()  # the training schedule of a commanded implementation
+  # On a 3D robot (FRONTAL_MODES): the frontal plane's placement by the controller's LIP formula,
+  # or learned by a second CMAC Q-learner (FRONTAL) beside the sagittal one.
+  frontal: str = "formula"
+  frontal_cmac: CmacLayout = FRONTAL_CMAC
   # Q of every untried (state, action), in [R_f, 0]. 0 (the paper's) is optimistic: an untried
   # action looks better than any tried one, so a greedy learner tries every action tile in each
   # new region of its inputs, failing often where the command keeps moving it to new regions.
@@ -114,7 +134,21 @@ class Config:
     d["frozen_starts"] = tuple(d.get("frozen_starts", ()))
     if d.pop("random_offsets", False):
       d["offsets"] = "random"
+    if "frontal_cmac" in d:
+      d["frontal_cmac"] = CmacLayout(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["frontal_cmac"].items()})
     return Config(**{**d, "cmac": layout})
+
+  def record(self) -> dict:
+    """The fields as a dict, the frontal learner's left out where the formula places the foot
+    (so the fingerprints of runs made before it existed still match)."""
+    d = dataclasses.asdict(self)
+    if self.frontal == "formula":
+      del d["frontal"], d["frontal_cmac"]
+    return d
+
+  def frontal_spec(self) -> cmac.Spec:
+    c = self.frontal_cmac
+    return cmac.make_spec(c.low, c.high, c.width, len(FRONTAL.actions), c.action_tile, c.n_tilings)
 
   @property
   def impl(self) -> Implementation:
@@ -148,6 +182,12 @@ class Config:
       raise ValueError(f"frozen_starts: initial-speed offsets must be non-zero, within ±0.2 m/s, got {self.frozen_starts}")
     if not (np.isfinite(self.initial_q) and self.impl.r_fail <= self.initial_q <= 0):
       raise ValueError(f"initial_q must lie in [R_f, 0] = [{self.impl.r_fail}, 0], got {self.initial_q}")
+    if self.frontal not in FRONTAL_MODES:
+      raise ValueError(f"frontal: unknown {self.frontal!r}; known: {', '.join(FRONTAL_MODES)}")
+    if self.frontal == "learned":
+      if self.impl.commanded:
+        raise ValueError(f"frontal: a learned frontal placement is not built for {self.implementation}")
+      self.frontal_spec()
     if self.offsets not in agent.OFFSETS:
       raise ValueError(f"offsets: unknown {self.offsets!r}; known: {', '.join(agent.OFFSETS)}")
     impl = self.impl
@@ -190,11 +230,23 @@ class Learner(NamedTuple):
   log: jax.Array  # (stride_log, 4): trial, time in trial, action value, ẋ⁺; NaN where unused
   log_n: jax.Array
   command: speed.Command | None = None  # a commanded implementation's ẋ_d
+  frontal: agent.AgentState | None = None  # the frontal learner (Config.frontal "learned")
+  frontal_pending: Pending | None = None  # its action of the current stride
 
 
 def stride_state(obs: ctl.StrideObs, desired_speed=None) -> jax.Array:
   """The CMAC input: (ẋ⁺, x_ha⁺, l_step⁺), and the stride's ẋ_d when it is commanded."""
   return jnp.stack([obs.speed, obs.x_ha, obs.step] + ([] if desired_speed is None else [desired_speed]))
+
+
+def frontal_state(obs) -> jax.Array:
+  """The frontal learner's input: (ẏ⁺, hip centre − stance ankle along y), toward the swing side."""
+  return jnp.stack([obs.lateral_speed, obs.lateral_offset])
+
+
+def policy_state(cfg: Config, ln: "Learner"):
+  """What a learner's greedy policy reads (`replay.greedy`): its CMAC, and the frontal one's."""
+  return (ln.agent, ln.frontal) if cfg.frontal == "learned" else ln.agent
 
 
 def _where(c, a: Pending, b: Pending) -> Pending:
@@ -241,6 +293,11 @@ def make(cfg: Config):
   hp = agent.Hyper(alpha=cfg.alpha, gamma=impl.gamma, epsilon=cfg.epsilon, r_fail=impl.r_fail)
 
   n_evaluations = 1 + len(cfg.frozen_starts)
+  lateral = cfg.frontal == "learned"
+  if lateral:
+    fspec = cfg.frontal_spec()
+    factions = jnp.asarray(FRONTAL.actions, jnp.float32)
+    fhp = agent.Hyper(alpha=cfg.alpha, gamma=FRONTAL.gamma, epsilon=0.0, r_fail=FRONTAL.r_fail)
 
   def init(env: rollout.Env, key) -> Learner:
     k_agent, key = jax.random.split(key)
@@ -251,12 +308,17 @@ def make(cfg: Config):
     sim = rollout.init(env)
     nan = jnp.float32(jnp.nan)
     none = Pending(jnp.zeros(len(spec.low), jnp.float32), jnp.int32(0), jnp.bool_(False))
+    frontal = frontal_pending = None
+    if lateral:  # its tilings from the seed too, apart from the sagittal learner's
+      frontal = agent.init(fspec, jax.random.fold_in(k_agent, 1), cfg.alpha, cfg.offsets)
+      frontal_pending = Pending(jnp.zeros(2, jnp.float32), jnp.int32(0), jnp.bool_(False))
     return Learner(sim=sim, agent=agent.init(spec, k_agent, cfg.alpha, cfg.offsets, cfg.initial_q), key=key,
                    pending=none, waiting=none, trial=jnp.int32(1),
                    done=jnp.bool_(False), trials_to_target=jnp.int32(0), evaluation=jnp.int32(0),
                    trials_to_frozen=jnp.int32(0),
                    curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,
-                   log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0), command=command)
+                   log=jnp.full((cfg.stride_log, 4), nan), log_n=jnp.int32(0), command=command,
+                   frontal=frontal, frontal_pending=frontal_pending)
 
   def step(env: rollout.Env, ln: Learner, starts=None) -> Learner:
     """One physics step; `starts`: `evaluation_starts(cfg, env)` (with frozen_starts only)."""
@@ -280,19 +342,41 @@ def make(cfg: Config):
         a_new = jnp.where(ln.evaluation > 0, greedy, agent.act(q_new, hp.epsilon, k_act))
       else:
         key, a_new = ln.key, greedy
-    sim, ev, fell = rollout.sim_step(impl.action, lambda *_: actions[a_new], env, None, ln.sim,
+    if lateral:  # the frontal learner's choice, greedy, at the same stride start
+      x_f = frontal_state(ev_now.obs)
+      with jax.named_scope("learner"):
+        q_f = agent.q(fspec, ln.frontal, x_f)
+        a_f = jnp.argmax(q_f).astype(jnp.int32)
+      choice = (actions[a_new], factions[a_f])
+    else:
+      choice = actions[a_new]
+    sim, ev, fell = rollout.sim_step(impl.action, lambda *_: choice, env, None, ln.sim,
                                      restart_diverged=False)  # failed trials restart below
     live = ~ln.done
     # An evaluation trial (target "frozen") walks the policy as it stands.
     learning = live if cfg.target == "paper" else live & (ln.evaluation == 0)
 
     # Failure is checked at every physics step; a stride start makes the new action pending.
+    # With a frontal learner each plane's learner is punished by its own plane's bounds; a
+    # trial the other plane ended drops its pending action unrewarded.
+    own = fell
+    if lateral:
+      own, own_f = controller3d.failed_planes(env.bounds, sim.data.qpos, sim.data.qvel)
     with jax.named_scope("learner"):
-      updates, pending, waiting = credit(impl, hp, ev, fell, q_new, Pending(x_new, a_new, jnp.bool_(True)),
+      updates, pending, waiting = credit(impl, hp, ev, own, q_new, Pending(x_new, a_new, jnp.bool_(True)),
                                          ln.pending, ln.waiting, env.task.desired_speed)
+      if lateral:
+        pending, waiting = pending._replace(on=pending.on & ~fell), waiting._replace(on=waiting.on & ~fell)
       ag = ln.agent
       for p, tgt, apply in updates:
         ag, _ = agent.learn(spec, ag, hp, p.x, p.a, tgt, learning & apply)
+      frontal, frontal_pending = ln.frontal, ln.frontal_pending
+      if lateral:
+        f_updates, frontal_pending, _ = credit(FRONTAL, fhp, ev, own_f, q_f, Pending(x_f, a_f, jnp.bool_(True)),
+                                              frontal_pending, frontal_pending, None)
+        frontal_pending = frontal_pending._replace(on=frontal_pending.on & ~fell)
+        for p, tgt, apply in f_updates:
+          frontal, _ = agent.learn(fspec, frontal, fhp, p.x, p.a, tgt, learning & apply)
 
     walked = sim.metrics.walked
     reached = live & ~fell & (walked >= jnp.round(cfg.target_s / dt).astype(jnp.int32))
@@ -329,7 +413,8 @@ def make(cfg: Config):
                    trials_to_target=jnp.where(reached & (ln.trials_to_target == 0), ln.trial, ln.trials_to_target),
                    evaluation=jnp.where(ended, jnp.where(evaluate_next, ln.evaluation + 1, 0), ln.evaluation),
                    trials_to_frozen=jnp.where(walks_frozen, ln.trial, ln.trials_to_frozen),
-                   curve=curve, last=last, log=log, log_n=log_n, command=command)
+                   curve=curve, last=last, log=log, log_n=log_n, command=command,
+                   frontal=frontal, frontal_pending=frontal_pending)
 
   return init, step
 

@@ -28,7 +28,7 @@ GRID_RANGE = (0.5, 2.0)  # scale factors a robustness grid may take (models stay
 class Saved:
   cfg: learn.Config
   who: experiment.Learners
-  agents: agent.AgentState  # batched over the run's learners (numpy)
+  agents: agent.AgentState  # batched over the run's learners (numpy); with a frontal learner, (sagittal, frontal)
   step: int
   meta: dict
 
@@ -42,8 +42,10 @@ def load(directory, step: int | None = None) -> Saved:
     cfg.validate()
   except (KeyError, TypeError, ValueError) as e:
     raise checkpoint.CheckpointError(f"{ckpt.directory}: its run description is unreadable ({e})") from None
-  like = experiment.setup(cfg, who.padded(batch), base_seed)[1].agent
-  agents, meta = ckpt.restore_part(".agent", like, step=meta["step"])
+  fresh = experiment.setup(cfg, who.padded(batch), base_seed)[1]
+  agents, meta = ckpt.restore_part(".agent", fresh.agent, step=meta["step"])
+  if cfg.frontal == "learned":
+    agents = (agents, ckpt.restore_part(".frontal", fresh.frontal, step=meta["step"])[0])
   agents = jax.tree.map(lambda x: np.asarray(x)[:len(who)], jax.device_get(agents))
   return Saved(cfg, who, agents, meta["step"], meta)
 
@@ -98,8 +100,14 @@ def greedy(cfg: learn.Config, dtype=jnp.float32):
   spec = cfg.spec()
   def policy(state, obs, v=None):
     # The action table is made where the policy is traced (float64 only exists under x64 mode).
+    if cfg.frontal == "learned":  # (sagittal, frontal) learners: both placements
+      state, frontal = state
     x = learn.stride_state(obs, v if cfg.impl.commanded else None)
-    return jnp.asarray(cfg.impl.actions, dtype)[jnp.argmax(agent.q(spec, state, x))]
+    value = jnp.asarray(cfg.impl.actions, dtype)[jnp.argmax(agent.q(spec, state, x))]
+    if cfg.frontal == "learned":
+      lateral = agent.q(cfg.frontal_spec(), frontal, learn.frontal_state(obs))
+      return value, jnp.asarray(learn.FRONTAL.actions, dtype)[jnp.argmax(lateral)]
+    return value
   return policy
 
 

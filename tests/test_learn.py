@@ -381,6 +381,10 @@ def test_num_seeds_refused():
     (["--log-learner", "99"], "log-learner"),
     (["--chunk-seconds", "0"], "chunk-seconds"),
     (["--min-batch", "0"], "min-batch"),
+    (["--hip-spacing-scale", "1.2"], "hip_spacing_scale applies to a 3D robot only"),
+    (["--robot", "m2_3d", "--hip-spacing-scale", "0.5"], "feet collide"),
+    (["--robot", "m2,m2_3d"], "cannot share a batch"),
+    (["--frontal", "learned"], "planar robots have none"),
 ])
 def test_train_refuses_bad_command_line(tmp_path, capsys, no_compile, argv, needle):
   out = tmp_path / "run"
