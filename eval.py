@@ -83,6 +83,7 @@ VARIANT = ("robot", "mass_scale", "length_scale", "hip_spacing_scale")  # what -
 
 PLOTS = ("stick_diagram.png", "time_series_start.png", "time_series.png")  # of the plotted instance
 FRONTAL = "frontal_start.png"  # a 3D robot's frontal plane, over the start
+GIF_FPS = 12.5  # frames a second of a --video GIF: small enough to show in a README
 
 
 def plot_walk(one, inst, out, param_label, what, k):
@@ -131,8 +132,8 @@ def write_video(one, inst, path, seconds):
     path.parent.mkdir(parents=True, exist_ok=True)
     path.unlink(missing_ok=True)  # only reached when it was refused or --overwrite given
     qpos = np.asarray(cli.window(one, 0.0, seconds).qpos)
-    if path.suffix.lower() == ".gif":  # a README's size: at most 25 frames a second
-      every = max(1, int(np.ceil(1.0 / (25 * dt))))
+    if path.suffix.lower() == ".gif":  # a README's size: at most GIF_FPS frames a second
+      every = max(1, int(np.ceil(1.0 / (GIF_FPS * dt))))
       video.render_gif(model, qpos[::every], path, fps=1.0 / (every * dt))
     else:
       video.render_video(model, qpos, path, fps=1.0 / dt)

@@ -89,6 +89,7 @@ def frames(model: mujoco.MjModel, qpos: np.ndarray, width=640, height=480, dista
   bobbing shows."""
   qpos = np.asarray(qpos, np.float64)
   free = model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+  distance = distance * 0.8 if free else distance  # the oblique view looks along the walk: nearer
   z = 2 if free else 1  # the hip height's qpos index
   cam = mujoco.MjvCamera()
   cam.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -118,13 +119,13 @@ def _check(model, qpos, path, fps, width, height):
   return path, qpos
 
 
-def render_gif(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, width=480, height=360,
+def render_gif(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, width=400, height=300,
                distance=3.0) -> pathlib.Path:
   """Writes the (T, nq) `qpos` series as a looping GIF at `fps` (Pillow, matplotlib's own
   dependency): small enough to show in a README. Never overwrites `path`."""
   from PIL import Image
   path, qpos = _check(model, qpos, path, fps, width, height)
-  images = [Image.fromarray(f).quantize(colors=64) for f in frames(model, qpos, width, height, distance)]
+  images = [Image.fromarray(f).quantize(colors=32) for f in frames(model, qpos, width, height, distance)]
   path.parent.mkdir(parents=True, exist_ok=True)
   with tempfile.TemporaryDirectory(prefix=".video.", dir=path.parent) as tmpdir:
     tmp = os.path.join(tmpdir, path.name)

@@ -102,13 +102,14 @@ def _pct(f):
   return "–" if f is None else f"{f:.1%}"
 
 
-def plot(rec_m, rec_c, i, label, path, diverge_t, window):
+def plot(rec_m, rec_c, i, label, path, diverge_t, window, z=1):
+  """`z`: the hip height's qpos index (`controller.Z`, `controller3d.Z`)."""
   fig = plots._figure(9, 7)
   ax = fig.subplots(3, 1, sharex=True)
   for rec, name, style in ((rec_m, "MJX float32", "-"), (rec_c, "C MuJoCo float64", "--")):
     t, q, v, alive = (np.asarray(getattr(rec, f))[i] for f in ("time", "qpos", "qvel", "alive"))
     keep = alive & (t <= window)
-    ax[0].plot(t[keep], q[keep, 1], style, label=name)
+    ax[0].plot(t[keep], q[keep, z], style, label=name)
     ax[1].plot(t[keep], v[keep, 0], style, label=name)
     st = [(a, b) for a, b in strides(rec, i) if a <= window]
     if st:
@@ -201,7 +202,7 @@ def main(argv=None):
   i = learners.index(k_plot)
   d_t = rows[i].get("first_difference_time_s", {}).get("c")
   plot(rec_m, rec_c, i, f"learner {k_plot} (seed {saved.who.seeds[k_plot]}), greedy, learning off, dt {dt:g} s",
-       out / "gait.png", d_t, args.plot_seconds)
+       out / "gait.png", d_t, args.plot_seconds, z=2 if insts[0].dims == 3 else 1)
   maps = grid_maps(saved.who, rows, args.duration, out)
   dev = jax.devices()[0]
   result = dict(command="python " + " ".join(sys.argv), checkpoint=str(args.checkpoint), step=saved.step,

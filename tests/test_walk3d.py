@@ -118,3 +118,17 @@ def test_planar_and_3d_robots_refused_in_one_batch():
     walk.Instance(robot="m2", hip_spacing_scale=1.1).validate()
   with pytest.raises(ValueError, match="feet collide"):
     walk.Instance(robot="m2_3d", hip_spacing_scale=0.5).validate()
+
+
+def test_variants_stack_into_one_model():
+  """Mass, length and hip-spacing variants of the 3D robot stack into one batched mjx.Model:
+  each slice of every array leaf is its own compiled model's (derived quantities included)."""
+  variants = [("m2_3d", 1.0, 1.0, 1.0), ("m2_3d", 1.2, 0.9, 1.0), ("m2_3d", 1.0, 1.0, 1.3)]
+  own = [robots.build_model(robots.get_robot(*v)) for v in variants]
+  batched = jax.tree.leaves(robots.stack_models(own))
+  for i, m in enumerate(own):
+    for lb, leaf in zip(batched, jax.tree.leaves(mjx.put_model(m))):
+      np.testing.assert_array_equal(np.asarray(lb[i]), np.asarray(leaf))
+  spacing = lambda m: m.body_pos[m.body("l_thigh").id][1] - m.body_pos[m.body("r_thigh").id][1]
+  assert spacing(own[2]) == pytest.approx(1.3 * 0.184) and spacing(own[1]) == pytest.approx(0.9 * 0.184)
+  assert own[1].body_subtreemass[1] == pytest.approx(1.2 * 25.0)
