@@ -183,7 +183,8 @@ def test_stride_log(trained):
 def test_summary_records(trained, tmp_path):
   ln, info, _ = trained
   records = experiment.summary(CFG, WHO, ln, info["dt"])
-  fields = {"learner", "seed", "condition", "implementation", *cli.SWEPT, "trials_to_target",
+  swept = [n for n in cli.SWEPT if n != "hip_spacing_scale"]  # a 3D robot's only: not in a planar one's records
+  fields = {"learner", "seed", "condition", "implementation", *swept, "trials_to_target",
             "success", "done", "trials_run", "max_trials", "fell", "walked_s", "distance_m", "mean_speed_mps",
             "mean_hip_height_m", "steps", "mean_step_length_m"}
   assert len(records) == len(WHO)
@@ -191,7 +192,7 @@ def test_summary_records(trained, tmp_path):
     assert set(r) == fields, set(r) ^ fields
     inst = WHO.conditions[WHO.cond[k]]
     assert (r["learner"], r["seed"], r["condition"], r["implementation"]) == (k, WHO.seeds[k], WHO.cond[k], "s1")
-    assert all(r[f] == getattr(inst, f) for f in cli.SWEPT)
+    assert all(r[f] == getattr(inst, f) for f in swept)
     ttt = int(ln.trials_to_target[k])
     assert r["trials_to_target"] == (ttt or None) and r["success"] == (ttt > 0)
     assert r["done"] is True and r["max_trials"] == CFG.max_trials
