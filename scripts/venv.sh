@@ -8,7 +8,7 @@ py=""
 for cand in python3.12 python3.13 python3; do
   if command -v "$cand" >/dev/null && ok "$cand"; then py=$(command -v "$cand"); break; fi
 done
-if [ -z "$py" ] && command -v pyenv >/dev/null; then  # these machines default to 3.11; pyenv has 3.12
+if [ -z "$py" ] && command -v pyenv >/dev/null; then  # a system Python may be 3.11 while pyenv has 3.12
   for v in $(pyenv versions --bare | grep -E '^3\.(1[2-9])' | sort -rV); do
     cand="$(pyenv root)/versions/$v/bin/python3"
     if ok "$cand"; then py=$cand; break; fi
