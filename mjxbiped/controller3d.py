@@ -64,7 +64,6 @@ class StrideObs3D(NamedTuple):
   step: jax.Array  # l_step⁺: stance ankle x − swing ankle x
   lateral_speed: jax.Array  # ẏ⁺ toward the swing side
   lateral_offset: jax.Array  # hip centre − stance ankle, along y toward the swing side
-  width: jax.Array  # step width: the ankles' distance along y
 
 
 class GaitState3D(NamedTuple):
@@ -85,12 +84,11 @@ class GaitState3D(NamedTuple):
   swing_y0: jax.Array  # swing ankle − hip centre along y at stride start, outward
   swing_vy0: jax.Array  # its rate then
   y_end: jax.Array  # the lateral end position, outward from the hip centre
-  width: jax.Array  # the latest touch-down's step width (for the metrics)
 
 
 def init_gait() -> GaitState3D:
   f = jnp.float32(0.0)
-  return GaitState3D(*ctl.init_gait(), swing_y0=f, swing_vy0=f, y_end=f, width=f)
+  return GaitState3D(*ctl.init_gait(), swing_y0=f, swing_vy0=f, y_end=f)
 
 
 def start_sway(g: Geometry3D, gains: Gains3D, task: ctl.Task):
@@ -158,14 +156,13 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
   """
   legs, legs_d = jax.jvp(lambda q: k3.legs(g, q), (qpos,), (k3.qpos_rate(qpos, qvel),))
   hip, vel = qpos[:3], qvel[:3]
-  contact = [jnp.min(l.corners[:, 2]) <= CONTACT_RADIUS + CONTACT_TOL for l in legs]
+  contact = [jnp.min(l.corners[:, 2]) <= CONTACT_RADIUS + ctl.CONTACT_TOL for l in legs]
   ankle_x = [l.ankle[0] for l in legs]
 
   # -- state machine (the planar one) --------------------------------------------------
   st, sw = gs.stance, 1 - gs.stance
   single, touchdown, stride_start, new_st = ctl.transitions(gains, gs, contact)
   step_length = _pick(sw, ankle_x) - _pick(st, ankle_x)
-  width = jnp.abs(_pick(sw, legs).ankle[1] - _pick(st, legs).ankle[1])
 
   com_x = k3.com(g, qpos)[0]
   passing = single & ~gs.com_passed & (com_x >= _pick(st, ankle_x))
@@ -175,8 +172,7 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
   out = _side(new_sw)  # +1: the swing leg is the left one, outward is +y
   stance_leg, swing_leg, swing_leg_d = _pick(new_st, legs), _pick(new_sw, legs), _pick(new_sw, legs_d)
   obs = StrideObs3D(speed=vel[0], x_ha=stance_leg.ankle[0] - hip[0], step=stance_leg.ankle[0] - swing_leg.ankle[0],
-                    lateral_speed=out * vel[1], lateral_offset=out * (hip[1] - stance_leg.ankle[1]),
-                    width=jnp.abs(swing_leg.ankle[1] - stance_leg.ankle[1]))
+                    lateral_speed=out * vel[1], lateral_offset=out * (hip[1] - stance_leg.ankle[1]))
   param = policy(obs)
   hip_rel = action == ctl.FOOT_X
   t_swing = task.swing_time if hip_rel else param
@@ -197,19 +193,15 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
       x_end=f32(x_end), swing_time=f32(t_swing), param=f32(param),
       com_passed=com_x >= stance_leg.ankle[0], vpcom_speed=vel[0],
       swing_y0=out * (swing_leg.ankle[1] - hip[1]), swing_vy0=out * (swing_leg_d.ankle[1] - vel[1]),
-      y_end=f32(lateral), width=gs.width)
+      y_end=f32(lateral))
   going = gs._replace(handover=gs.handover | touchdown, t=jnp.where(touchdown, 0.0, gs.t),
-                      com_passed=gs.com_passed | passing, vpcom_speed=vpcom,
-                      width=jnp.where(touchdown, width, gs.width))
+                      com_passed=gs.com_passed | passing, vpcom_speed=vpcom)
   gs_now = jax.tree.map(lambda a, b: jnp.where(stride_start, a, b), begun, going)
   events = ctl.Events(stride_start=stride_start, obs=obs, touchdown=touchdown, step_length=step_length,
                       vpcom_speed=vpcom, crossed=passing | (stride_start & begun.com_passed))
 
   tau = _torques(g, gains, task, gs_now, qpos, qvel, legs, legs_d, hip_rel)
   return gs_now._replace(t=gs_now.t + dt), tau, events
-
-
-CONTACT_TOL = ctl.CONTACT_TOL
 
 
 def events(g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitState3D, qpos, qvel) -> ctl.Events:
@@ -228,6 +220,13 @@ def lateral_ankle_torque(g: Geometry3D, gains: Gains3D, lateral_speed):
 def _foot_angles(foot, foot_d):
   """((roll, pitch, yaw), their rates as world angular velocity) of a foot."""
   return k3.rpy(foot), k3.vee(foot_d @ foot.T)
+
+
+def _foot_flat(gains, leg, leg_d):
+  """The ankle (pitch, roll) torques of the foot-level PD on the foot's absolute pitch and roll."""
+  (f_roll, f_pitch, _), f_rate = _foot_angles(leg.foot, leg_d.foot)
+  return jnp.stack([-gains.k_foot * f_pitch - gains.b_foot * f_rate[1],
+                    -gains.k_foot_roll * f_roll - gains.b_foot_roll * f_rate[0]])
 
 
 def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
@@ -256,9 +255,7 @@ def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
     a = jnp.where(jnp.abs(det) < 1e-6, jnp.eye(2) * 1e-3 + a, a)
     fxy = jnp.linalg.solve(a, jnp.stack([tau_pitch, tau_roll]) - j[:, 4:].T @ rest)
     tau = j.T @ (rest + jnp.concatenate([fxy, jnp.zeros(4)])) + k3.stance_gravity(g, _side(i), leg.foot, ql)
-    (f_roll, f_pitch, _), f_rate = _foot_angles(leg.foot, leg_d.foot)
-    flat = jnp.zeros(6).at[4].set(-gains.k_foot * f_pitch - gains.b_foot * f_rate[1])
-    return tau, flat.at[5].set(-gains.k_foot_roll * f_roll - gains.b_foot_roll * f_rate[0])
+    return tau, jnp.zeros(6).at[4:].set(_foot_flat(gains, leg, leg_d))
 
   # Swing: the planar trajectory along x and z; along y a cubic from the foot's actual lateral
   # position and rate to the lateral end position, both relative to the hip centre.
@@ -274,10 +271,9 @@ def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
     force = gains.k_swing * err + gains.b_swing * err_d
     grav = k3.swing_gravity(g, out, r_body, ql)
     jac = k3.swing_jacobian(g, out, r_body, ql)
-    (f_roll, f_pitch, f_yaw), f_rate = _foot_angles(leg.foot, leg_d.foot)
-    return grav + jnp.concatenate([
-        (-gains.k_foot_yaw * f_yaw - gains.b_foot_yaw * f_rate[2])[None], jac[:, 1:].T @ force,
-        jnp.stack([-gains.k_foot * f_pitch - gains.b_foot * f_rate[1], -gains.k_foot_roll * f_roll - gains.b_foot_roll * f_rate[0]])])
+    (_, _, f_yaw), f_rate = _foot_angles(leg.foot, leg_d.foot)
+    yaw = -gains.k_foot_yaw * f_yaw - gains.b_foot_yaw * f_rate[2]
+    return grav + jnp.concatenate([yaw[None], jac[:, 1:].T @ force, _foot_flat(gains, leg, leg_d)])
 
   sw_tau = [swing(i) for i in (0, 1)]
   st_tau = [stance(i) for i in (0, 1)]

@@ -195,7 +195,6 @@ def geometry(p: Robot, xp=jnp):
   """The scaled geometry of `p` (float32 for the controller; `xp=np` gives float64): a
   `Geometry`, or for a 3D robot a `robots3d.Geometry3D`."""
   if p.dims == 3:
-    from mjxbiped import robots3d
     return robots3d.geometry(p, xp)
   return planar_geometry(p, xp)
 
@@ -237,7 +236,6 @@ def build_model(p: Robot, timestep: float | None = None) -> mujoco.MjModel:
   `timestep`: the physics time step (s); None keeps the scene's (assets/scene.xml).
   """
   if p.dims == 3:
-    from mjxbiped import robots3d
     return robots3d.build_model(p, timestep)
   timestep = check_timestep(timestep)
   g = geometry(p, xp=np)
@@ -315,6 +313,6 @@ def model_axes(batched: mjx.Model):
   return jax.tree.map(lambda x: 0 if isinstance(x, jax.Array) else None, batched)
 
 
-from mjxbiped import robots3d  # noqa: E402  (M2 in 3D builds on the records above)
+from mjxbiped import robots3d  # noqa: E402  (M2 in 3D builds on the records above; geometry and build_model use it)
 
 ROBOTS[robots3d.M2_3D.name] = robots3d.M2_3D
