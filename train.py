@@ -86,7 +86,7 @@ def parser(suppress: bool = False):
   ap.add_argument("--timestep", type=float, default=None, help="physics time step in s (default 0.002)")
   ap.add_argument("--frontal", choices=learn.FRONTAL_MODES, default=None,
                   help="a 3D robot's frontal placement: formula (default), the controller's LIP capture point; "
-                       "learned, a second CMAC Q-learner beside the sagittal one")
+                       "learned, a second CMAC Q-learner's correction to it, beside the sagittal learner")
   ap.add_argument("--target", choices=learn.TARGETS, default=None,
                   help="when a learner is done: paper (default), at its first trial walking 100 s; frozen, "
                        "once an evaluation trial after such a trial (greedy, learning off) walks 100 s too")

@@ -9,7 +9,7 @@ Jacobian) and the swing leg (its foot's target):
   swing time (S2/S3), the learned parameter;
 * frontal: body roll by a virtual rotational spring-damper, held by the stance hip roll;
   lateral balance by the swing foot's lateral end position (the frontal swing parameter: the
-  LIP formula of `policies.lateral_placement`, or a policy's own); the stance ankle roll as a
+  LIP formula of `policies.lateral_placement`, or that plus a policy's correction); the stance ankle roll as a
   local lateral control within the foot's width, as eq. 4–6 across the foot;
 * transverse: body yaw by a virtual rotational spring-damper, held by the stance hip yaw; the
   swing hip yaw keeps the swing foot pointing forward.
@@ -19,7 +19,7 @@ all three planes through its 6 × 6 Jacobian, with f_x and f_y chosen so that th
 and roll torques are the two local controls (the planar controller's choice of f_x, in 3D).
 The support-phase state machine is the planar one (`controller.transitions`), touch-down
 detected from the four corner contacts. A policy gives, once per stride, the sagittal swing
-parameter, and may give the lateral end position beside it.
+parameter, and may give a correction to the lateral end position beside it.
 """
 
 from __future__ import annotations
@@ -151,8 +151,8 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
   """One control step: state machine, then torques (12,), as `controller.step`.
 
   `policy`: StrideObs3D → the sagittal swing parameter, where the frontal plane's LIP formula
-  (`policies.lateral_placement`) places the foot sideways, or a tuple (sagittal parameter,
-  lateral end position outward from the hip centre); used only where a stride begins.
+  (`policies.lateral_placement`) places the foot sideways, or a tuple (sagittal parameter, an
+  outward correction to the formula's lateral end position); used only where a stride begins.
   """
   legs, legs_d = jax.jvp(lambda q: k3.legs(g, q), (qpos,), (k3.qpos_rate(qpos, qvel),))
   hip, vel = qpos[:3], qvel[:3]
@@ -176,10 +176,10 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
   param = policy(obs)
   hip_rel = action == ctl.FOOT_X
   t_swing = task.swing_time if hip_rel else param
-  if isinstance(param, tuple):  # static: the policy places the foot sideways too
-    param, lateral = param
-  else:  # the frontal plane's formula
-    lateral = policies.lateral_placement(policies.lateral_params(g, gains, t_swing), obs)
+  correction = 0.0
+  if isinstance(param, tuple):  # static: the policy corrects the frontal formula's placement too
+    param, correction = param
+  lateral = policies.lateral_placement(policies.lateral_params(g, gains, t_swing), obs) + correction
   # The lateral target keeps the feet MIN_FOOT_GAP apart (they do not collide in the model).
   closest = out * (stance_leg.ankle[1] - hip[1]) + 2 * g.half_width + MIN_FOOT_GAP
   lateral = jnp.maximum(jnp.clip(lateral, *LATERAL_RANGE), closest)

@@ -313,7 +313,7 @@ PRESETS = {
     # S1 on M2 in 3D: the sagittal foot placement learned (Table II), the frontal placement by
     # the controller's LIP formula; the default layout, as for Spring Flamingo's S1.
     "s1_m2_3d": Preset("s1", 64, 100, robot="m2_3d", swing_time="0.3", ankle_control="on"),
-    # ... and both planes learned from scratch: the frontal placement by a second learner.
+    # ... and both planes learned from scratch: the frontal placement corrected by a second learner.
     "s1_m2_3d_frontal": Preset("s1", 64, 200, robot="m2_3d", swing_time="0.3", ankle_control="on", frontal="learned"),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.
     "robustness_grid": Preset("s1", 16, 100, robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",

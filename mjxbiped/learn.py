@@ -58,14 +58,16 @@ IMPLEMENTATIONS = {
 
 TARGETS = ("paper", "frozen")
 
-# The frontal plane's learner on a 3D robot (controller3d): the swing foot's lateral end
-# position outward from the hip centre, chosen once per stride from (ẏ⁺, hip − stance ankle
-# along y), both toward the swing side; eq. 3's delayed reward over the frontal plane's own
-# bounds (body roll, lateral speed: controller3d.FRONTAL_BOUNDS), farsighted as S1–S2. Each
-# plane's learner is punished by its own plane's failures only (with the frontal formula, the
-# sagittal learner by both planes': the formula cannot learn, the sagittal learner can avoid the
-# states where it fails).
-FRONTAL = Implementation("lateral", _grid(0.0, 0.30, 0.02), rollout.S1_BOUNDS, -1.0, 0.9, False)
+# The frontal plane's learner on a 3D robot (controller3d): an outward correction to the frontal
+# formula's lateral end position (policies.lateral_placement), −6 to +6 cm, chosen once per
+# stride from (ẏ⁺, hip − stance ankle along y), both toward the swing side; eq. 3's delayed
+# reward over the frontal plane's own bounds (body roll, lateral speed:
+# controller3d.FRONTAL_BOUNDS), farsighted as S1–S2. Each plane's learner is punished by its
+# own plane's failures only (with the frontal formula, the sagittal learner by both planes': the
+# formula cannot learn, the sagittal learner can avoid the states where it fails). The
+# alternatives tried (absolute placements, credit to both, exploration, a myopic capture-point
+# reward) learned less: results/explorations/frontal_3d_exploration.json.
+FRONTAL = Implementation("lateral", _grid(-0.06, 0.06, 0.01), rollout.S1_BOUNDS, -1.0, 0.9, False)
 FRONTAL_MODES = ("formula", "learned")  # the frontal placement: the controller's LIP formula, or a learner
 
 
@@ -81,10 +83,10 @@ class CmacLayout:
   n_tilings: int = 16
 
 
-# The frontal learner's tile coding of (ẏ⁺, lateral offset) and its 16 placements (0.02 m
-# apart): ẏ⁺ tiles 0.2 m/s over ±0.8 (the failure bound), offsets 0.05 m over −0.1–0.3 m, 8
-# placements (0.16 m) per action tile, so a failure lowers half of them at once.
-FRONTAL_CMAC = CmacLayout(low=(-0.8, -0.1), high=(0.8, 0.3), width=(0.2, 0.05), action_tile=8, n_tilings=16)
+# The frontal learner's tile coding of (ẏ⁺, lateral offset) and its 13 corrections (1 cm
+# apart): ẏ⁺ tiles 0.2 m/s over ±0.8 (the failure bound), offsets 0.05 m over −0.1–0.3 m, 4
+# corrections per action tile.
+FRONTAL_CMAC = CmacLayout(low=(-0.8, -0.1), high=(0.8, 0.3), width=(0.2, 0.05), action_tile=4, n_tilings=16)
 
 
 @dataclasses.dataclass(frozen=True)

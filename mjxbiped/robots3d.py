@@ -110,12 +110,14 @@ class Robot3D(robots.Robot):
 
 # Frontal and transverse gains (the paper gives none): chosen on the nominal robot under the
 # hand-written policies, the body roll spring as stiff as the pitch spring, since Table VI's
-# roll and pitch inertias are equal.
+# roll and pitch inertias are equal. The sagittal LIP placement keeps the planar M2's b but a
+# smaller a (0.12 against 0.186): with the planar a the 3D walk settles at 0.65 m/s, 7 % under
+# ẋ_d (a and b swept on 33 random variants off the 8 × 8 grid).
 M2_3D = Robot3D(
     name="m2_3d", gains=Gains3D(*robots.M2.gains, k_roll=1019.0, b_roll=56.0, b_ankle_roll=0.0, k_side=0.5,
                                 k_foot_roll=50.0, b_foot_roll=0.3,
                                 step_width=0.184, k_capture=1.0, descent_ramp=0.05, k_yaw=300.0, b_yaw=30.0, k_foot_yaw=50.0, b_foot_yaw=2.0),
-    lip=robots.M2.lip,
+    lip=(0.12, robots.M2.lip[1]),
     **{f.name: getattr(robots.M2, f.name) for f in dataclasses.fields(robots.Robot)
        if f.name not in ("name", "gains", "lip")},
     body_inertia_xz=(0.230, 0.206), thigh_inertia_xz=(0.0443, 0.00356), shin_inertia_xz=(0.0542, 0.00346),

@@ -1,5 +1,5 @@
 """Learning on M2 in 3D: the sagittal learner with the frontal formula, and both planes learned
-(a second CMAC Q-learner for the lateral placement), end to end on a short target; a saved run
+(a second CMAC Q-learner correcting the frontal formula's lateral placement), end to end on a short target; a saved run
 replays with both learners; the frontal learner is refused on a planar robot."""
 
 import jax
