@@ -88,11 +88,16 @@ def parser(suppress: bool = False):
                   help="a 3D robot's frontal placement: formula (default), the controller's LIP capture point; "
                        "learned, a second CMAC Q-learner's correction to it, beside the sagittal learner")
   ap.add_argument("--target", choices=learn.TARGETS, default=None,
-                  help="when a learner is done: paper (default), at its first trial walking 100 s; frozen, "
-                       "once an evaluation trial after such a trial (greedy, learning off) walks 100 s too")
+                  help="when a learner is done: paper (default), at its first trial walking 100 s; frozen, once a "
+                       "snapshot of its policy (greedy, learning off, walking beside the learning trials from the "
+                       "first such trial on) walks 100 s too, from every --frozen-starts start")
   ap.add_argument("--frozen-starts", default=None, metavar="DV,...",
-                  help="with --target frozen: initial-speed offsets (m/s) of further evaluation trials that must walk "
-                       "too, e.g. --frozen-starts=-0.02,0.02 (a policy that walks from nearby starts also walks in C MuJoCo)")
+                  help="with --target frozen: initial-speed offsets (m/s) of further starts the snapshot must walk "
+                       "from, e.g. --frozen-starts=-0.02,0.02 (a policy that walks from nearby starts also walks in "
+                       "C MuJoCo); learning trials move to the start a snapshot fell from")
+  ap.add_argument("--patience", type=int, default=None,
+                  help="with --target frozen: stop a learner whose last K learning trials all walked 100 s while no "
+                       "snapshot did (stalled; default 3, 0: never)")
   ap.add_argument("--chunk-seconds", type=float, default=10.0,
                   help="simulated seconds per jitted chunk: progress, checkpoints, batch shrinking and the "
                        "wall-time limit act between chunks")
@@ -202,7 +207,10 @@ def resolve(args):
                      offsets=opt["offsets"] or base.offsets,
                      timestep=base.timestep if opt["timestep"] is None else opt["timestep"],
                      target=opt.get("target") or base.target, frontal=opt.get("frontal") or base.frontal,
-                     frozen_starts=value.get("frozen_starts", ())).validate()
+                     frozen_starts=value.get("frozen_starts", ()),
+                     patience=base.patience if opt.get("patience") is None else opt["patience"]).validate()
+  if opt.get("patience") is not None and cfg.target != "frozen":
+    raise ValueError("--patience: only the frozen target stops stalled learners (--target frozen)")
   ns = argparse.Namespace(**{n: str(opt[n]) for n in cli.SWEPT if opt[n] is not None})
   conditions, swept = cli.instances_from_args(ns)
   if cfg.frontal == "learned" and any(c.dims == 2 for c in conditions):
@@ -341,13 +349,9 @@ def main(argv=None):
         mean_speed_mps=float(np.mean([records[k]["mean_speed_mps"] for k in ks if records[k]["success"]] or [np.nan])),
         frozen_success=float(np.mean([records[k]["frozen_success"] for k in ks])) if frozen else None,
         gait=stats.gait_tally([records[k] for k in ks]) if frozen else None, learners=ks)
-    if cfg.target == "frozen":  # the same statistics of the trials to a walking frozen policy
-      extra = [records[k]["trials_to_frozen"] - records[k]["trials_to_target"] for k in ks
-               if records[k]["trials_to_frozen"] is not None]
-      by_cond[condition_label(inst, swept)]["frozen_target"] = dict(
-          **stats.describe([records[k]["trials_to_frozen"] for k in ks], cfg.max_trials, within=90),
-          extra_trials_median=float(np.median(extra)) if extra else None,
-          extra_trials_mean=float(np.mean(extra)) if extra else None)
+    if cfg.target == "frozen":  # the trials to a walking snapshot, and their cost
+      by_cond[condition_label(inst, swept)]["frozen_target"] = stats.frozen_cost([records[k] for k in ks],
+                                                                                 cfg.max_trials)
   results.write_json(out / "stats.json", dict(run=info, conditions=by_cond))
   ph = info["phases"]
   print(f"done in {info['wall_s']:.0f} s wall (main batch {ph['main']['wall_s']:.0f} s, CPU tail {ph['tail']['wall_s']:.0f} s; "
@@ -361,9 +365,7 @@ def main(argv=None):
     if frozen and s["gait"]["measured"]:
       print(f"  {'':30s} {stats.gait_line(s['gait'])}")
     if "frozen_target" in s:
-      f = s["frozen_target"]
-      print(f"  {'':30s} frozen target: {f['success']:.0%}  median {f['median']:g}  p90 {f['p90']:g} trials; "
-            f"extra trials over the paper's count: mean {f['extra_trials_mean']}, median {f['extra_trials_median']}")
+      print(f"  {'':30s} {stats.frozen_line(s['frozen_target'])}")
 
   if all(len(swept.get(n, ())) > 1 for n in ("mass_scale", "length_scale")):
     grid_plots(out, records, swept, cfg)

@@ -204,10 +204,11 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
 
 def summary(cfg: learn.Config, who: Learners, ln, dt: float, frozen=None) -> list[dict]:
   """One record per learner: seed, swept values, trials_to_target (None if not reached),
-  success, with `frozen` (`replay.frozen`: its final greedy policy walked) frozen_walked_s,
-  frozen_success and that walk's gait_period and gait_speed_swing_mps, under the frozen target
-  trials_to_frozen (None if not reached), and the last trial's walking metrics (the walking
-  core's names)."""
+  success, sim_s (simulated seconds until done), with `frozen` (`replay.frozen`: its final greedy
+  policy walked) frozen_walked_s, frozen_success and that walk's gait_period and
+  gait_speed_swing_mps, under the frozen target trials_to_frozen (None if not reached),
+  sim_s_to_target (the part the paper's target would have cost), evaluation_rounds and stalled,
+  and the last trial's walking metrics (the walking core's names)."""
   walking = rollout.summarize(ln.last, dt)
   out = []
   for k in range(len(who)):
@@ -220,8 +221,10 @@ def summary(cfg: learn.Config, who: Learners, ln, dt: float, frozen=None) -> lis
     if frozen is not None:
       rec.update(frozen_walked_s=float(frozen.walked_s[k]), frozen_success=bool(frozen.walks[k]),
                  gait_period=frozen.gait_period[k], gait_speed_swing_mps=frozen.gait_speed_swing_mps[k])
+    rec.update(sim_s=float(ln.steps[k]) * dt)  # simulated until done (or stopped)
     if cfg.target == "frozen":
-      rec.update(trials_to_frozen=ttf if ttf > 0 else None)
+      rec.update(trials_to_frozen=ttf if ttf > 0 else None, sim_s_to_target=float(ln.paper_steps[k]) * dt,
+                 evaluation_rounds=int(ln.probe.rounds[k]), stalled=bool(ln.stalled[k]))
     rec.update(results.metric_record(walking, k))
     out.append(rec)
   return out

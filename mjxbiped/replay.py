@@ -94,21 +94,7 @@ def instances(saved: Saved, learners: Sequence[int], variants: Sequence[dict]) -
   return out
 
 
-def greedy(cfg: learn.Config, dtype=jnp.float32):
-  """policy(agent state, stride obs[, ẋ_d]) → action value of `dtype`, greedy (ε = 0, ties to
-  the first); ẋ_d is an input only where the implementation is commanded."""
-  spec = cfg.spec()
-  def policy(state, obs, v=None):
-    # The action table is made where the policy is traced (float64 only exists under x64 mode).
-    if cfg.frontal == "learned":  # (sagittal, frontal) learners: both placements
-      state, frontal = state
-    x = learn.stride_state(obs, v if cfg.impl.commanded else None)
-    value = jnp.asarray(cfg.impl.actions, dtype)[jnp.argmax(agent.q(spec, state, x))]
-    if cfg.frontal == "learned":
-      lateral = agent.q(cfg.frontal_spec(), frontal, learn.frontal_state(obs))
-      return value, jnp.asarray(learn.FRONTAL.actions, dtype)[jnp.argmax(lateral)]
-    return value
-  return policy
+greedy = learn.greedy  # the policy of saved learners, as learning evaluates its snapshots
 
 
 def check_uncommanded(cfg: learn.Config):

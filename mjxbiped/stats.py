@@ -67,3 +67,31 @@ def gait_line(tally: dict) -> str:
   return (f"period-1 gait: {tally['period_1']} of {tally['measured']} learners; median stride-to-stride speed swing "
           f"{tally['speed_swing_median_mps']:.3f} m/s (period 2: {tally['period_2']}, a cycle of 3–{MAX_PERIOD} strides: "
           f"{tally['longer_cycle']}, none: {tally['irregular']})")
+
+
+def frozen_cost(records: Sequence[dict], limit: int) -> dict:
+  """Under the frozen target: trials to a walking snapshot (`describe`), the extra trials over
+  the paper's count, how many stopped stalled or at the trial limit, and what it cost in
+  simulated time per learner beside the part the paper's target would have cost."""
+  ttf = [r["trials_to_frozen"] for r in records]
+  extra = [r["trials_to_frozen"] - r["trials_to_target"] for r in records if r["trials_to_frozen"] is not None]
+  sim, paper = (np.asarray([r[k] for r in records], np.float64) for k in ("sim_s", "sim_s_to_target"))
+  return dict(**describe(ttf, limit, within=90),
+              extra_trials_median=float(np.median(extra)) if extra else None,
+              extra_trials_mean=float(np.mean(extra)) if extra else None,
+              stalled=sum(r["stalled"] for r in records),
+              trial_limit=sum(r["trials_to_frozen"] is None and not r["stalled"] for r in records),
+              evaluation_rounds_median=float(np.median([r["evaluation_rounds"] for r in records])),
+              sim_s_median=float(np.median(sim)), sim_s_max=float(sim.max()),
+              paper_sim_s_median=float(np.median(paper)), paper_sim_s_max=float(paper.max()),
+              sim_ratio=float(sim.max() / paper.max()))  # the longest learner sets a batch's simulated time
+
+
+def frozen_line(f: dict) -> str:
+  """`frozen_cost` in words, as train.py prints it and the report states it."""
+  extra = "" if f["extra_trials_mean"] is None else (
+      f"; {f['extra_trials_mean']:.2g} trials over the paper's count on average (median {f['extra_trials_median']:g})")
+  return (f"frozen target: {f['success']:.0%} done, median {f['median']:g}  p90 {f['p90']:g} trials{extra}; "
+          f"stalled {f['stalled']}, at the trial limit {f['trial_limit']}; simulated per learner median "
+          f"{f['sim_s_median']:.0f} s, longest {f['sim_s_max']:.0f} s against {f['paper_sim_s_max']:.0f} s to the "
+          f"paper's target ({f['sim_ratio']:.2g}×); evaluation rounds median {f['evaluation_rounds_median']:g}")

@@ -98,6 +98,10 @@ def grid_maps(who, rows, duration, out):
   return paths
 
 
+def _num(v) -> str:
+  return "–" if v is None else f"{v:.2g}"
+
+
 def _pct(f):
   return "–" if f is None else f"{f:.1%}"
 
@@ -223,7 +227,7 @@ def main(argv=None):
   if "frozen_target_success_fraction" in summary:
     lines.append(f"done under the frozen target: {summary['frozen_target_success_fraction']:.1%}; policy right after "
                  f"the first success walks: {summary['first_success_policy_walks_fraction']:.1%}; extra trials over "
-                 f"the paper's count: mean {summary['extra_trials_mean']}, median {summary['extra_trials_median']}")
+                 f"the paper's count: mean {_num(summary['extra_trials_mean'])}, median {_num(summary['extra_trials_median'])}")
   if "done" in summary:
     lines.append("of the done, walk: " + ", ".join(f"{e} {_pct(summary['done_walks_fraction'][e])}" for e in ENGINES))
   if summary["by_condition"]:

@@ -6,8 +6,9 @@
 #   bash scripts/gpu.sh train s1 --first-seed 50000        # python train.py --preset s1 ...
 #   bash scripts/gpu.sh bench sweep_wall --settings ...    # python bench/sweep_wall.py ...
 #
-# A train job's run folder (checkpoints left out) comes back as $OUT/<preset>.tgz, its log as
-# $OUT/<preset>.log; a bench job writes where its --out says (give it a path under $OUT).
+# A train job's run folder (checkpoints left out, or with KEEP_CHECKPOINTS=1 its last one, for a
+# replay here) comes back as $OUT/<preset>.tgz, its log as $OUT/<preset>.log; a bench job writes
+# where its --out says (give it a path under $OUT).
 # The wheels: mujoco and mujoco-mjx 3.17.0 (cp312, manylinux x86_64), e.g. from
 #   pip download --no-deps --only-binary=:all: --python-version 3.12 -d .whl mujoco==3.17.0 mujoco-mjx==3.17.0
 set -euo pipefail
@@ -24,8 +25,13 @@ shift 2
 case $kind in
   train)
     runs=$(mktemp -d)  # a warm machine keeps earlier calls' folders: start clean
-    python3 train.py --preset "$name" --out "$runs/$name" "$@" 2>&1 | tee "$OUT/$name.log"
-    tar czf "$OUT/$name.tgz" --exclude=checkpoints -C "$runs" "$name" ;;
+    if [[ ${KEEP_CHECKPOINTS:-0} == 1 ]]; then
+      python3 train.py --preset "$name" --out "$runs/$name" --keep-checkpoints 1 "$@" 2>&1 | tee "$OUT/$name.log"
+      tar czf "$OUT/$name.tgz" -C "$runs" "$name"
+    else
+      python3 train.py --preset "$name" --out "$runs/$name" "$@" 2>&1 | tee "$OUT/$name.log"
+      tar czf "$OUT/$name.tgz" --exclude=checkpoints -C "$runs" "$name"
+    fi ;;
   bench)
     python3 "bench/$name.py" "$@" ;;
   *)

@@ -186,13 +186,15 @@ def test_summary_records(trained, tmp_path):
   swept = [n for n in cli.SWEPT if n != "hip_spacing_scale"]  # a 3D robot's only: not in a planar one's records
   fields = {"learner", "seed", "condition", "implementation", *swept, "trials_to_target",
             "success", "done", "trials_run", "max_trials", "fell", "walked_s", "distance_m", "mean_speed_mps",
-            "mean_hip_height_m", "steps", "mean_step_length_m"}
+            "mean_hip_height_m", "steps", "mean_step_length_m", "sim_s"}
   assert len(records) == len(WHO)
   for k, r in enumerate(records):
     assert set(r) == fields, set(r) ^ fields
     inst = WHO.conditions[WHO.cond[k]]
     assert (r["learner"], r["seed"], r["condition"], r["implementation"]) == (k, WHO.seeds[k], WHO.cond[k], "s1")
     assert all(r[f] == getattr(inst, f) for f in swept)
+    # The simulated time until done: every trial run, and the step of each fall.
+    assert r["sim_s"] == pytest.approx(np.nansum(ln.curve[k]) + 0.002 * (r["trials_run"] - r["success"]), abs=1e-3)
     ttt = int(ln.trials_to_target[k])
     assert r["trials_to_target"] == (ttt or None) and r["success"] == (ttt > 0)
     assert r["done"] is True and r["max_trials"] == CFG.max_trials
@@ -229,39 +231,60 @@ def test_frozen_target_finishes_at_or_after_the_papers_count(trained, frozen_tar
   ln, info, paper_frozen, frozen = frozen_target
   paper_walks, walks = paper_frozen.walks, frozen.walks
   ttt, ttf = np.asarray(ln.trials_to_target), np.asarray(ln.trials_to_frozen)
-  # The paper's count stays: the same learning trials up to the first that walks the target.
+  # The paper's count stays: the same learning trials up to the first that walks the target,
+  # and the same simulated time to it.
   np.testing.assert_array_equal(ttt, paper.trials_to_target)
   for k in range(len(WHO)):
     np.testing.assert_array_equal(ln.curve[k, :ttt[k]], paper.curve[k, :ttt[k]])
+  np.testing.assert_array_equal(ln.paper_steps, paper.steps)
+  assert np.all(ln.steps >= ln.paper_steps)
   assert np.all((ttf == 0) | (ttf >= ttt)) and np.all(ttt[ttf > 0] > 0), (ttt, ttf)
-  # The evaluation after the first walking trial decides: done there where the paper run's
-  # final policy (the same weights) walks, later or not within the limit where it falls.
+  # The first snapshot, taken as the first trial walked the target, holds the paper run's final
+  # weights: done there where that policy walks with learning off, later or not at all where it falls.
   reached = ttt > 0
   np.testing.assert_array_equal((ttf == ttt)[reached], paper_walks[reached])
+  np.testing.assert_array_equal(ln.probe.rounds[reached & (ttf == ttt)], 1)
   assert np.any(reached & ~paper_walks), "premise: a paper success whose frozen policy falls"
   assert np.any(ttf > ttt), "premise: a learner that needed more trials under the frozen target"
-  # Done under this target means the final greedy policy walks; otherwise the limit was used up.
+  # Done under this target means the policy kept is the snapshot that walked; otherwise the
+  # trial limit was used up, or the learner stalled.
   assert np.all(ln.done) and not info["stopped_early"]
   np.testing.assert_array_equal(walks[ttf > 0], True)
-  np.testing.assert_array_equal(ln.trial[ttf == 0], CFG.max_trials)
-  for k in np.flatnonzero(ttf):
-    assert ln.trial[k] == ttf[k] and ln.curve[k, ttf[k] - 1] >= TARGET_S - 1e-3
-    # Evaluation trials are not learning trials: the curve holds the learning trials only.
-    assert np.all(np.isfinite(ln.curve[k, :ttf[k]])) and np.all(np.isnan(ln.curve[k, ttf[k]:]))
+  assert np.all((ln.trial[ttf == 0] == CFG.max_trials) | ln.stalled[ttf == 0])
+  assert not np.any(ln.stalled[ttf > 0])
+  for k in np.flatnonzero(ttf):  # learning went on beside the snapshot's walks
+    assert ln.trial[k] >= ttf[k] and np.all(np.isfinite(ln.curve[k, :ttf[k]]))
 
 
-def test_further_frozen_starts_finish_at_or_after_the_nominal_one(frozen_target):
-  """With evaluation trials from initial speeds v0 ± 0.05 too, a learner is done no earlier than
-  with the nominal one alone, and where it is done its policy walks from the shifted starts."""
+def test_a_stalled_learner_stops(frozen_target):
+  """Patience 1: a learner stops at the first learning trial that walks the target while its
+  snapshot has not (the same learners, until then, as under the default)."""
+  cfg = dataclasses.replace(CFG, target="frozen", patience=1)
+  ln, _ = REAL_RUN(cfg, WHO, chunk_s=CHUNK_S)
+  ref = frozen_target[0]
+  ttt, ttf = np.asarray(ln.trials_to_target), np.asarray(ln.trials_to_frozen)
+  np.testing.assert_array_equal(ttt, ref.trials_to_target)
+  # Where the first snapshot walked, nothing changes; where it fell, the learner stalled at its
+  # next walking learning trial, or kept failing to the trial limit.
+  first = np.asarray(ref.trials_to_frozen) == ttt
+  np.testing.assert_array_equal(ttf[first & (ttt > 0)], ttt[first & (ttt > 0)])
+  assert np.all(ln.stalled | (ttf > 0) | (ln.trial == CFG.max_trials))
+  assert np.any(ln.stalled), "premise: a learner that stalled"
+  assert np.all(ln.steps[ln.stalled] <= ref.steps[ln.stalled])
+
+
+def test_further_frozen_starts_finish_at_or_after_the_papers_count(frozen_target):
+  """With evaluation starts at initial speeds v0 ± 0.05 too, a learner is done only where its
+  snapshot walks from all three; learning trials then move to where a snapshot fell."""
   starts = (-0.05, 0.05)
   cfg = dataclasses.replace(CFG, target="frozen", frozen_starts=starts)
   ln, _ = REAL_RUN(cfg, WHO, chunk_s=CHUNK_S)
-  nominal = np.asarray(frozen_target[0].trials_to_frozen)
-  ttf = np.asarray(ln.trials_to_frozen)
-  np.testing.assert_array_equal(ln.trials_to_target, frozen_target[0].trials_to_target)
-  assert np.all((ttf == 0) | ((nominal > 0) & (ttf >= nominal))), (nominal, ttf)
+  ttt, ttf = np.asarray(ln.trials_to_target), np.asarray(ln.trials_to_frozen)
+  np.testing.assert_array_equal(ttt, frozen_target[0].trials_to_target)
+  assert np.all((ttf == 0) | (ttf >= ttt))
   assert np.any(ttf > 0), "premise: a learner done under the further starts"
-  # The final policies from the shifted starts, in one batch of the fixture's size (no new
+  assert np.any(ln.start > 0), "premise: a snapshot that fell from a shifted start"
+  # The kept policies from the shifted starts, in one batch of the fixture's size (no new
   # compile); from the nominal start the evaluation walked, and a done learner no longer learns.
   dvs, n_c = starts, len(WHO.conditions)
   shifted = tuple(dataclasses.replace(c, initial_speed=c.initial_speed + dv) for dv in dvs for c in WHO.conditions)
@@ -282,7 +305,9 @@ def test_summary_records_the_frozen_policy(frozen_target):
   records = experiment.summary(dataclasses.replace(CFG, target="frozen"), WHO, ln, info["dt"], frozen)
   for k, r in enumerate(records):
     ttf = int(ln.trials_to_frozen[k])
-    assert r["trials_to_frozen"] == (ttf or None)
+    assert r["trials_to_frozen"] == (ttf or None) and r["stalled"] == bool(ln.stalled[k])
+    assert r["sim_s"] == pytest.approx(ln.steps[k] * info["dt"]) and r["sim_s"] >= r["sim_s_to_target"] > 0
+    assert r["evaluation_rounds"] == int(ln.probe.rounds[k])
     assert r["frozen_success"] == bool(frozen.walks[k]) and r["frozen_walked_s"] == pytest.approx(frozen.walked_s[k])
     assert r["frozen_success"] == (r["frozen_walked_s"] >= TARGET_S - 1e-6)
     assert r["gait_period"] is r["gait_speed_swing_mps"] is None  # 5 s: fewer strides than a gait is read from

@@ -53,3 +53,13 @@ def test_bad_frontal_settings_refused():
   with pytest.raises(ValueError, match="not built for s3_speed"):
     learn.Config(implementation="s3_speed", frontal="learned",
                  cmac=learn.CmacLayout(width=(0.25, 0.05, 1.0, 0.4))).validate()
+  with pytest.raises(ValueError, match="frontal_actions: the corrections must be"):
+    learn.Config(frontal="learned", frontal_actions=(0.02, 0.01)).validate()
+
+
+def test_a_frontal_run_saved_before_its_corrections_were_recorded_reads_as_their_set():
+  """Runs saved with the ±6 cm corrections (13, 1 cm apart) before the set was a field keep it."""
+  d = learn.Config(frontal="learned").record()
+  assert learn.Config.from_dict(d).frontal_actions == learn.FRONTAL.actions == tuple(np.round(np.arange(-3, 4) * 0.01, 6))
+  del d["frontal_actions"]
+  assert learn.Config.from_dict(d).frontal_actions == tuple(np.round(np.arange(-6, 7) * 0.01, 6))

@@ -188,19 +188,21 @@ def test_replay_under_a_schedule_is_the_training_loops_greedy_walk(saved_run, mj
   np.testing.assert_allclose(sorted(set(given.tolist())), [0.5, 0.6, 0.9], rtol=1e-6)
 
 
-def test_learners_evaluation_trial_walks_a_schedule_of_its_own(saved_run):
-  """learn.step hands the evaluation trial's number to the schedule: one learner twice, in its
-  learning trial and in its first evaluation trial, starts its first stride at different ẋ_d,
-  each the draw of its own trial."""
+def test_each_evaluation_walk_draws_a_schedule_of_its_own(saved_run):
+  """learn.step hands each of a snapshot's walks (target "frozen") its number: from the nominal
+  start and a shifted one they start their first stride at other ẋ_d than the learning trial,
+  each the draw of its own number."""
   cfg, who, _ = saved_run
+  cfg = dataclasses.replace(cfg, target="frozen", frozen_starts=(0.02,))
   env, ln, _ = experiment.setup(cfg, who)
-  twice = jax.tree.map(lambda x: jnp.stack([x[0], x[0]]), ln)._replace(evaluation=jnp.asarray([0, 1], jnp.int32))
+  ln = ln._replace(probe=ln.probe._replace(on=jnp.ones_like(ln.probe.on), trial=jnp.ones_like(ln.probe.trial)))
   _, advance = learn.batch_fns.__wrapped__(cfg, 5, donate=False)
-  got = np.asarray(jax.device_get(advance(env, twice)).command.speed)
+  out = jax.device_get(advance(env, ln))
   first = lambda k: float(speed.advance(jax.tree.map(lambda x: x[0], ln.command), jnp.bool_(True), jnp.float32(0.0), 1,
                                         k).speed)
-  np.testing.assert_array_equal(got, [first(0), first(1)])
-  assert got[0] != got[1]
+  assert float(out.command.speed[0]) == first(0)
+  np.testing.assert_array_equal(np.asarray(out.probe.command.speed[0]), [first(1), first(2)])
+  assert len({first(0), first(1), first(2)}) == 3
 
 
 def test_settled_strides_and_rms():
