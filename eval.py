@@ -169,6 +169,28 @@ def check_common(args):
     raise ValueError(f"--duration must be positive, got {args.duration}")
 
 
+def grid_maps(out, records, swept, duration, who: str):
+  """Over a mass × length grid, per robot: robustness.csv, and maps of the fraction walking, their
+  mean speed and the most frequent reason the others' walks ended."""
+  g2 = {n: swept[n] for n in ("mass_scale", "length_scale")}
+  ms, ls = g2["mass_scale"], g2["length_scale"]
+  tables = {robot: replay.grid_table([r for r in records if r["robot"] == robot], g2)
+            for robot in sorted({r["robot"] for r in records})}
+  speeds = [t["mean_speed_mps"] for table in tables.values() for t in table if np.isfinite(t["mean_speed_mps"])]
+  rows = []
+  for robot, table in tables.items():
+    rows += [dict(robot=robot, **t) for t in table]
+    what = f"{robot}: {table[0]['learners']} {who} per cell"
+    plots.grid_heatmap(table, "walking_fraction", ms, ls, out / f"robustness_walking_{robot}.png",
+                       f"fraction walking {duration:g} s", what, vmin=0, vmax=1)
+    plots.grid_heatmap(table, "mean_speed_mps", ms, ls, out / f"robustness_speed_{robot}.png",
+                       "mean speed of those walking (m/s)", what,  # one colour scale for every robot
+                       vmin=min(speeds, default=None), vmax=max(speeds, default=None))
+    plots.cause_map(table, ms, ls, out / f"robustness_causes_{robot}.png", f"{what}: why walks ended")
+  results.write_csv(out / "robustness.csv", rows)
+  print(f"robustness table and maps (walking, speed, causes) in {out}")
+
+
 def main_checkpoint(args):
   try:
     given = [n for n in EVAL_SWEPT if n not in VARIANT and getattr(args, n) is not None]
@@ -209,22 +231,7 @@ def main_checkpoint(args):
                 lambda r: f"  learner {r['learner']:4d}" + cli.format_metrics(r)[1:])
 
   if "mass_scale" in swept and "length_scale" in swept:
-    g2 = {n: swept[n] for n in ("mass_scale", "length_scale")}
-    ms, ls = g2["mass_scale"], g2["length_scale"]
-    tables = {robot: replay.grid_table([r for r in records if r["robot"] == robot], g2)
-              for robot in sorted({r["robot"] for r in records})}
-    speeds = [t["mean_speed_mps"] for table in tables.values() for t in table if np.isfinite(t["mean_speed_mps"])]
-    rows = []
-    for robot, table in tables.items():
-      rows += [dict(robot=robot, **t) for t in table]
-      what = f"{robot}: {table[0]['learners']} learner(s), {saved.cfg.implementation}"
-      plots.grid_heatmap(table, "walking_fraction", ms, ls, out / f"robustness_walking_{robot}.png",
-                         f"fraction walking {args.duration:g} s", what, vmin=0, vmax=1)
-      plots.grid_heatmap(table, "mean_speed_mps", ms, ls, out / f"robustness_speed_{robot}.png",
-                         "mean speed of those walking (m/s)", what,  # one colour scale for every robot
-                         vmin=min(speeds, default=None), vmax=max(speeds, default=None))
-    results.write_csv(out / "robustness.csv", rows)
-    print(f"robustness table and heatmaps in {out}")
+    grid_maps(out, records, swept, args.duration, f"learner(s), {saved.cfg.implementation}")
 
   k = args.plot_instance
   _, series = replay.evaluate(saved, [learners[k // len(variants)]], [insts[k]], args.duration,
@@ -329,6 +336,8 @@ def main(argv=None):
     series = None
   wall = time.perf_counter() - t0
   write_records(out, records, args.duration, wall, cli.format_metrics)
+  if len(swept.get("mass_scale", ())) > 1 and len(swept.get("length_scale", ())) > 1:
+    grid_maps(out, records, swept, args.duration, "walk(s) of the LIP heuristic")
   if series is not None:
     k = args.plot_instance
     one = cli.take(series, k)

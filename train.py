@@ -238,11 +238,16 @@ def condition_label(inst, swept):
 
 def grid_plots(out, records, swept, cfg):
   """Per robot, heatmaps over the mass × length grid: median trials to target (censored) and
-  the fraction of learners that reached it."""
+  the fraction of learners that reached it, and the most frequent way their trials ended."""
   ms, ls = swept["mass_scale"], swept["length_scale"]
+  causes = all("trial_causes" in r for r in records)  # runs saved before trials kept a cause lack them
+  def cell(rs):
+    cause, share = stats.dominant_cause(stats.cause_tally(n for r in rs for n, c in r.get("trial_causes", {}).items()
+                                                          for _ in range(c)))
+    return dict(**stats.describe([r["trials_to_target"] for r in rs], cfg.max_trials), dominant_cause=cause,
+                dominant_cause_share=share)
   tables = {robot: results.on_grid([r for r in records if r["robot"] == robot], dict(mass_scale=ms, length_scale=ls),
-                                   lambda rs: stats.describe([r["trials_to_target"] for r in rs], cfg.max_trials))
-            for robot in swept["robot"]}
+                                   cell) for robot in swept["robot"]}
   medians = [row["median"] for table in tables.values() for row in table]  # one colour scale for every robot
   for robot, table in tables.items():
     what = f"{robot}, {cfg.implementation}, {table[0]['n']} seeds per cell"
@@ -251,6 +256,8 @@ def grid_plots(out, records, swept, cfg):
                        vmin=min(medians), vmax=max(medians), counts=True)
     plots.grid_heatmap(table, "success", ms, ls, out / f"grid_success_{robot}.png", "fraction reaching 100 s", what,
                        vmin=0, vmax=1)
+    if causes:
+      plots.cause_map(table, ms, ls, out / f"grid_causes_{robot}.png", f"{what}: why trials ended", "success", "reach")
 
 
 def gpu_expected() -> bool:
@@ -348,7 +355,9 @@ def main(argv=None):
         condition=inst.record(), **stats.describe(ttt, cfg.max_trials, within=90),
         mean_speed_mps=float(np.mean([records[k]["mean_speed_mps"] for k in ks if records[k]["success"]] or [np.nan])),
         frozen_success=float(np.mean([records[k]["frozen_success"] for k in ks])) if frozen else None,
-        gait=stats.gait_tally([records[k] for k in ks]) if frozen else None, learners=ks)
+        gait=stats.gait_tally([records[k] for k in ks]) if frozen else None,
+        trial_causes=stats.cause_tally(n for k in ks for n, c in records[k]["trial_causes"].items() for _ in range(c)),
+        frozen_causes=stats.cause_tally(records[k]["frozen_cause"] for k in ks) if frozen else None, learners=ks)
     if cfg.target == "frozen":  # the trials to a walking snapshot, and their cost
       by_cond[condition_label(inst, swept)]["frozen_target"] = stats.frozen_cost([records[k] for k in ks],
                                                                                  cfg.max_trials)
@@ -362,6 +371,9 @@ def main(argv=None):
     print(f"  {label:30s} reached {cfg.target_s:g} s: {s['success']:.0%}  median {s['median']:g}  p90 {s['p90']:g} "
           f"trials (censored at {cfg.max_trials} + 1)"
           + (f"; frozen policy walks {cfg.target_s:g} s: {s['frozen_success']:.0%}" if frozen else ""))
+    ended = ", ".join(f"{n} {c}" for n, c in s["trial_causes"].items()) or "none"
+    fell = ", ".join(f"{n} {c}" for n, c in (s["frozen_causes"] or {}).items())
+    print(f"  {'':30s} trials ended by: {ended}" + (f"; frozen walks that fell: {fell}" if fell else ""))
     if frozen and s["gait"]["measured"]:
       print(f"  {'':30s} {stats.gait_line(s['gait'])}")
     if "frozen_target" in s:

@@ -28,6 +28,8 @@ SWEPT = {
     "ankle_control": (sweep.on_off, "on", "on: stance-ankle speed control (eq. 4-6); off: limp ankle"),
     "ankle_gain": (float, None, "B_a of eq. 4, stance-ankle torque per m/s of speed error (N s)"),
     "hip_spacing_scale": (float, "1.0", "factor on a 3D robot's hip spacing and step width (m2_3d only)"),
+    "gain_law": (str, "nominal", "the controller's gains: nominal (the robot's on every variant) or scaled "
+                                 "(carried to each variant's mass and lengths, docs/modelling.md)"),
 }
 
 
@@ -74,7 +76,8 @@ def prepare_out(path, files, overwrite: bool, hint: str = "--overwrite to replac
 def format_metrics(r: dict) -> str:
   return (f"  {r['robot']:15s} mass×{r['mass_scale']:.3f} length×{r['length_scale']:.3f}  "
           f"{'FELL' if r['fell'] else 'ok  '} walked {r['walked_s']:6.1f} s  v {r['mean_speed_mps']:.3f} m/s  "
-          f"hip {r['mean_hip_height_m']:.3f} m  step {r['mean_step_length_m']:.3f} m  steps {r['steps']}")
+          f"hip {r['mean_hip_height_m']:.3f} m  step {r['mean_step_length_m']:.3f} m  steps {r['steps']}"
+          + (f"  ended by {r['cause']}" if r["fell"] and "cause" in r else ""))
 
 
 def take(tree, k):

@@ -69,12 +69,22 @@ class Events(NamedTuple):
   crossed: jax.Array  # bool: the COM passes this stride's stance ankle now (ẋ′ = obs.speed)
 
 
-def failed(bounds, qpos, qvel):
-  """In the failure region of eq. 3 (`rollout.Bounds`: hip speed outside [V_l, V_u], hip height
-  below Z_l), or not finite."""
+# Why a walk ends (`cause`): one bit per bound of eq. 3, as several can trip in one step.
+V_LOW, V_HIGH, Z_LOW, NOT_FINITE = 1, 2, 4, 8
+
+
+def cause(bounds, qpos, qvel, z=Z):
+  """Which failure bounds the state is past (bits; 0: none): hip speed below V_l or above V_u,
+  hip height (qpos[z]) below Z_l (`rollout.Bounds`, eq. 3), or a state that is not finite."""
   finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
-  out = (qvel[0] < bounds.v_low) | (qvel[0] > bounds.v_high) | (qpos[1] < bounds.z_low)
-  return out | ~finite
+  bit = lambda c, b: jnp.where(c, jnp.int32(b), jnp.int32(0))
+  return (bit(qvel[0] < bounds.v_low, V_LOW) | bit(qvel[0] > bounds.v_high, V_HIGH)
+          | bit(qpos[z] < bounds.z_low, Z_LOW) | bit(~finite, NOT_FINITE))
+
+
+def failed(bounds, qpos, qvel):
+  """In the failure region of eq. 3, or not finite (`cause` non-zero)."""
+  return cause(bounds, qpos, qvel) != 0
 
 
 def paper_state(gs: GaitState):

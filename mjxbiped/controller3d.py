@@ -122,19 +122,30 @@ def body_state(qpos, qvel):
   return r, k3.rpy(r), r @ qvel[3:6]
 
 
+# The frontal plane's failure bits, beside eq. 3's (controller.cause).
+ROLL, LATERAL = 16, 32
+SAGITTAL_BITS = ctl.V_LOW | ctl.V_HIGH | ctl.Z_LOW | ctl.NOT_FINITE
+FRONTAL_BITS = ROLL | LATERAL | ctl.NOT_FINITE
+
+
+def cause(bounds: Bounds3D, qpos, qvel):
+  """`controller.cause` of the sagittal bounds, and body roll or lateral speed past the frontal
+  plane's."""
+  roll = k3.rpy(k3.quat_mat(qpos[3:7]))[0]
+  bit = lambda c, b: jnp.where(c, jnp.int32(b), jnp.int32(0))
+  return (ctl.cause(bounds, qpos, qvel, Z) | bit(jnp.abs(roll) > bounds.roll, ROLL)
+          | bit(jnp.abs(qvel[1]) > bounds.lateral_speed, LATERAL))
+
+
 def failed_planes(bounds: Bounds3D, qpos, qvel):
   """(sagittal failure: eq. 3's bounds, frontal failure: roll or lateral speed); a state that is
   not finite fails both."""
-  finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
-  roll = k3.rpy(k3.quat_mat(qpos[3:7]))[0]
-  sagittal = (qvel[0] < bounds.v_low) | (qvel[0] > bounds.v_high) | (qpos[Z] < bounds.z_low)
-  frontal = (jnp.abs(roll) > bounds.roll) | (jnp.abs(qvel[1]) > bounds.lateral_speed)
-  return sagittal | ~finite, frontal | ~finite
+  c = cause(bounds, qpos, qvel)
+  return (c & SAGITTAL_BITS) != 0, (c & FRONTAL_BITS) != 0
 
 
 def failed(bounds: Bounds3D, qpos, qvel):
-  sagittal, frontal = failed_planes(bounds, qpos, qvel)
-  return sagittal | frontal
+  return cause(bounds, qpos, qvel) != 0
 
 
 def _pick(i, pair):

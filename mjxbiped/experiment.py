@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxbiped import checkpoint, learn, results, rollout, sharding, shrinking, walk
+from mjxbiped import checkpoint, learn, results, rollout, sharding, shrinking, stats, walk
 
 # Fields a saved run's conditions may lack (tests/fixtures/s1_b20_run's), with the value those
 # runs used: B_a was 20 N s for both robots before it became an option.
@@ -204,8 +204,9 @@ def run(cfg: learn.Config, who: Learners, base_seed: int = 0, chunk_s: float = 1
 
 def summary(cfg: learn.Config, who: Learners, ln, dt: float, frozen=None) -> list[dict]:
   """One record per learner: seed, swept values, trials_to_target (None if not reached),
-  success, sim_s (simulated seconds until done), with `frozen` (`replay.frozen`: its final greedy
-  policy walked) frozen_walked_s, frozen_success and that walk's gait_period and
+  success, sim_s (simulated seconds until done), trial_causes (how many of its trials ended by
+  each cause: `stats.cause_tally`), with `frozen` (`replay.frozen`: its final greedy
+  policy walked) frozen_walked_s, frozen_success, frozen_cause and that walk's gait_period and
   gait_speed_swing_mps, under the frozen target trials_to_frozen (None if not reached),
   sim_s_to_target (the part the paper's target would have cost), evaluation_rounds and stalled,
   and the last trial's walking metrics (the walking core's names)."""
@@ -220,8 +221,10 @@ def summary(cfg: learn.Config, who: Learners, ln, dt: float, frozen=None) -> lis
                trials_run=int(np.sum(~np.isnan(ln.curve[k]))), max_trials=cfg.max_trials)
     if frozen is not None:
       rec.update(frozen_walked_s=float(frozen.walked_s[k]), frozen_success=bool(frozen.walks[k]),
+                 frozen_cause=str(frozen.cause[k]),
                  gait_period=frozen.gait_period[k], gait_speed_swing_mps=frozen.gait_speed_swing_mps[k])
-    rec.update(sim_s=float(ln.steps[k]) * dt)  # simulated until done (or stopped)
+    rec.update(sim_s=float(ln.steps[k]) * dt,  # simulated until done (or stopped)
+               trial_causes=stats.cause_tally(rollout.cause_name(c) for c in ln.causes[k]))
     if cfg.target == "frozen":
       rec.update(trials_to_frozen=ttf if ttf > 0 else None, sim_s_to_target=float(ln.paper_steps[k]) * dt,
                  evaluation_rounds=int(ln.probe.rounds[k]), stalled=bool(ln.stalled[k]))
@@ -235,12 +238,12 @@ def write_curves(path: pathlib.Path, who: Learners, ln):
   with open(path, "w", newline="") as f:
     w = csv.writer(f)
     fields = list(who.conditions[0].record())  # one robot layout per batch: the same fields throughout
-    w.writerow(["learner", "seed", "condition", "trial", "walked_s", *fields])
+    w.writerow(["learner", "seed", "condition", "trial", "walked_s", "cause", *fields])
     for k in range(len(who)):
       inst = who.conditions[who.cond[k]].record().values()
       for t, v in enumerate(ln.curve[k]):
         if not np.isnan(v):
-          w.writerow([k, who.seeds[k], who.cond[k], t + 1, f"{v:.3f}", *inst])
+          w.writerow([k, who.seeds[k], who.cond[k], t + 1, f"{v:.3f}", rollout.cause_name(ln.causes[k, t]), *inst])
 
 
 @dataclasses.dataclass(frozen=True)

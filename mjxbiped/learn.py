@@ -257,6 +257,7 @@ class Learner(NamedTuple):
   trials_to_target: jax.Array  # the first trial that reached the target; 0 if none
   trials_to_frozen: jax.Array  # target "frozen": the trial whose snapshot walked; 0 if none
   curve: jax.Array  # (max_trials,) seconds walked per trial; NaN for trials not run
+  causes: jax.Array  # (max_trials,) why each trial ended (rollout.CAUSES' bits; 0: it walked the target)
   last: rollout.Metrics  # metrics of the last finished trial
   log: jax.Array  # (stride_log, 4): trial, time in trial, action value, ẋ⁺; NaN where unused
   log_n: jax.Array
@@ -389,7 +390,8 @@ def make(cfg: Config):
                     command=None if command is None else jax.tree.map(lambda x: jnp.stack([x] * n), command))
     return Learner(sim=sim, agent=ag, key=key, pending=none, waiting=none, trial=jnp.int32(1), done=no,
                    trials_to_target=zero, trials_to_frozen=zero,
-                   curve=jnp.full((cfg.max_trials,), nan), last=sim.metrics,
+                   curve=jnp.full((cfg.max_trials,), nan), causes=jnp.zeros(cfg.max_trials, jnp.int32),
+                   last=sim.metrics,
                    log=jnp.full((cfg.stride_log, 4), nan), log_n=zero, steps=zero, paper_steps=zero,
                    idle=no, stalled=no, walks=zero, start=zero, probe=probe, command=command,
                    frontal=frontal, frontal_pending=frontal_pending)
@@ -477,6 +479,8 @@ def make(cfg: Config):
       walks = jnp.where(ended & fell, 0, walks + reached)
     i = jnp.clip(ln.trial - 1, 0, cfg.max_trials - 1)
     curve = ln.curve.at[i].set(jnp.where(ended, walked * dt, ln.curve[i]))
+    why = jnp.where(fell, sim.metrics.cause, jnp.where(cut, rollout.CUT, 0))
+    causes = ln.causes.at[i].set(jnp.where(ended, why, ln.causes[i]))
     log, log_n = ln.log, ln.log_n
     if cfg.stride_log:
       logged = learning & ev.stride_start & (log_n < cfg.stride_log) & (ln.sim.data.time < cfg.stride_log_window)
@@ -524,7 +528,7 @@ def make(cfg: Config):
         command = speed.restart(command, restarts)
     return Learner(sim=sim, agent=ag, key=key, pending=pending, waiting=waiting,
                    trial=ln.trial + (ended & ~done & ~idle), done=done, trials_to_target=ttt, trials_to_frozen=ttf,
-                   curve=curve, last=last, log=log, log_n=log_n, steps=ln.steps + live,
+                   curve=curve, causes=causes, last=last, log=log, log_n=log_n, steps=ln.steps + live,
                    paper_steps=ln.paper_steps + (live & (ln.trials_to_target == 0)), idle=idle, stalled=stalled,
                    walks=walks, start=start if frozen else ln.start, probe=probe, command=command,
                    frontal=frontal, frontal_pending=frontal_pending)

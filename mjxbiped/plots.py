@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import LogNorm
+from matplotlib.colors import ListedColormap, LogNorm
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator
 
@@ -293,8 +293,8 @@ def heatmap(values, xs, ys, path, xlabel: str, ylabel: str, cbar_label: str, tit
   ax = fig.add_subplot()
   scale = dict(norm=LogNorm(vmin, vmax)) if counts else dict(vmin=vmin, vmax=vmax)
   im = ax.imshow(values, origin="lower", cmap="viridis", aspect="auto", **scale)
-  ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])  # 1.075, not 1.07
-  ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+  ax.set_xticks(range(len(xs)), [f"{x:.4g}" for x in xs])  # 1.075, not 1.07 (nor 0.971429)
+  ax.set_yticks(range(len(ys)), [f"{y:.4g}" for y in ys])
   ax.set(xlabel=xlabel, ylabel=ylabel)
   for (i, j), v in np.ndenumerate(values):
     if np.isfinite(v):
@@ -313,3 +313,31 @@ def grid_heatmap(table, key: str, ms, ls, path, cbar_label: str, title: str, **k
   (`results.on_grid` over mass_scale, then length_scale); rows of the map: length scales."""
   values = np.asarray([row[key] for row in table], np.float64).reshape(len(ms), len(ls)).T
   return heatmap(values, ms, ls, path, "mass scale", "length scale", cbar_label, title, **kw)
+
+
+def cause_map(table, ms, ls, path, title: str, fraction="walking_fraction", label="walk"):
+  """Over a mass × length grid (`grid_heatmap`'s table, with `replay.grid_table`'s
+  dominant_cause and dominant_cause_share): each cell coloured by the most frequent reason its
+  walks (or trials) ended, annotated with that cause's share of them and `row[fraction]` (by
+  default the fraction that walked on)."""
+  causes = [row["dominant_cause"] for row in table]
+  names = sorted(set(causes), key=lambda n: (n != "none", n))  # "none": every walk walked
+  idx = np.asarray([names.index(c) for c in causes], np.float64).reshape(len(ms), len(ls)).T
+  fig = _figure(max(4.5, 1.8 + 0.8 * len(ms)), max(3.0, 1.0 + 0.6 * len(ls)))
+  ax = fig.add_subplot()
+  palette = ["#d9d9d9", "#1f77b4", "#d62728", "#ff7f0e", "#9467bd", "#2ca02c", "#8c564b", "#e377c2", "#17becf"]
+  cmap = ListedColormap([palette[i % len(palette)] for i in range(len(names))])
+  im = ax.imshow(idx, origin="lower", cmap=cmap, aspect="auto", vmin=-0.5, vmax=len(names) - 0.5)
+  ax.set_xticks(range(len(ms)), [f"{x:.4g}" for x in ms])
+  ax.set_yticks(range(len(ls)), [f"{y:.4g}" for y in ls])
+  ax.set(xlabel="mass scale", ylabel="length scale")
+  cells = np.arange(len(table)).reshape(len(ms), len(ls)).T
+  for (i, j), k in np.ndenumerate(cells):
+    row = table[k]
+    text = (f"{label} {row[fraction]:.0%}" if row["dominant_cause"] == "none" else
+            f"{row['dominant_cause_share']:.0%}\n{label} {row[fraction]:.0%}")
+    ax.text(j, i, text, ha="center", va="center", fontsize="x-small")
+  bar = fig.colorbar(im, ax=ax, label="most frequent end of a walk")
+  bar.set_ticks(range(len(names)), labels=["none (all walked)" if n == "none" else n for n in names])
+  bar.minorticks_off()
+  return _save(fig, path, title)

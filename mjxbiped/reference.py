@@ -51,7 +51,7 @@ def walk_c(inst: walk.Instance, duration: float, solver: str = "fast", timestep:
   gains = jax.tree.map(jnp.float32, inst.gains())
   task = ctl.Task(*(jnp.float32(v) for v in (inst.swing_time, inst.step_length, inst.desired_speed,
                                               inst.initial_speed, float(inst.ankle_control))))
-  pp = policies.lip_params(g, gains, task, jnp.asarray(p.lip, jnp.float32))
+  pp = policies.lip_params(g, gains, task, jnp.asarray(inst.lip(), jnp.float32))
   bounds = jax.tree.map(lambda x: x[0], walk.make_bounds(p.dims, rollout.S1_BOUNDS, 1))
   dt = float(m.opt.timestep)
 
@@ -61,13 +61,13 @@ def walk_c(inst: walk.Instance, duration: float, solver: str = "fast", timestep:
                          lambda o: policies.lip_foot_placement(pp, o), dt)
     return gs, tau, ev.touchdown, ev.step_length
 
-  fell_fn = jax.jit(lambda q, v: c.failed(bounds, q, v))
+  cause_fn = jax.jit(lambda q, v: c.cause(bounds, q, v))
   qpos, qvel = c.standing_start(g, task, gains)
   d.qpos[:], d.qvel[:] = np.asarray(qpos), np.asarray(qvel)
   gs = c.init_gait()
   n = int(round(duration / dt))
   x0 = x_last = float(d.qpos[0])
-  walked, z_sum, steps, step_sum, fell = 0, 0.0, 0, 0.0, False
+  walked, z_sum, steps, step_sum, code = 0, 0.0, 0, 0.0, 0
   t0 = time.perf_counter()
   for _ in range(n):
     gs, tau, td, sl = control(gs, d.qpos.astype(np.float32), d.qvel.astype(np.float32))
@@ -76,8 +76,10 @@ def walk_c(inst: walk.Instance, duration: float, solver: str = "fast", timestep:
     d.ctrl[:] = np.asarray(tau)
     mujoco.mj_step(m, d)
     # The C engine resets a diverged simulation silently (time back to 0): treat it as a fall.
-    if bool(fell_fn(d.qpos, d.qvel)) or d.time < (walked + 0.5) * dt or d.warning.number[list(_DIVERGED)].any():
-      fell = True
+    code = int(cause_fn(d.qpos, d.qvel))
+    if d.time < (walked + 0.5) * dt or d.warning.number[list(_DIVERGED)].any():
+      code = rollout.C_DIVERGED
+    if code:
       break
     walked += 1
     z_sum += d.qpos[c.Z] * dt
@@ -85,7 +87,8 @@ def walk_c(inst: walk.Instance, duration: float, solver: str = "fast", timestep:
   wall = time.perf_counter() - t0
   walked_s = walked * dt
   dist = x_last - x0
-  return dict(fell=fell, walked_s=walked_s, distance_m=dist, mean_speed_mps=dist / max(walked_s, 1e-9),
+  return dict(fell=code != 0, cause=rollout.cause_name(code), walked_s=walked_s, distance_m=dist,
+              mean_speed_mps=dist / max(walked_s, 1e-9),
               mean_hip_height_m=z_sum / max(walked_s, 1e-9), steps=steps,
               mean_step_length_m=step_sum / max(steps, 1), robot=inst.robot, mass_scale=inst.mass_scale,
               length_scale=inst.length_scale, solver=solver, engine="c"), wall
@@ -155,14 +158,14 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
           task, pol = speed.task_at(env.task, cmd.speed, scale_step), (lambda o: policy(pp, o, cmd.speed))
           row = (ev.stride_start, cmd.speed, ev.vpcom_speed)
         gs, tau, ev = c.step(action, env.geom, env.gains, task, gs, q, v, pol, dt)
-        return gs, tau, ev.touchdown, ev.step_length, c.failed(env.bounds, q, v), cmd, row
+        return gs, tau, ev.touchdown, ev.step_length, c.cause(env.bounds, q, v), cmd, row
       return jax.vmap(one)(env, pparams, cmd, gs, qpos, qvel, t)
 
     qpos0, qvel0 = jax.vmap(c.standing_start)(env.geom, env.task, env.gains)
     for d, q, v in zip(datas, np.asarray(qpos0, np.float64), np.asarray(qvel0, np.float64)):
       d.qpos[:], d.qvel[:] = q, v
     gs = _wide(jax.vmap(lambda _: c.init_gait())(jnp.arange(n)))
-    alive, diverged = np.ones(n, bool), np.zeros(n, bool)
+    alive, diverged, cause = np.ones(n, bool), np.zeros(n, bool), np.zeros(n, np.int32)
     walked, steps = np.zeros(n, np.int64), np.zeros(n, np.int64)
     x_start = np.asarray(qpos0[:, 0], np.float64)
     x_last, z_sum, step_sum, last_step = x_start.copy(), np.zeros(n), np.zeros(n), np.zeros(n)
@@ -173,9 +176,11 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
     for k in range(n_steps + 1):
       qpos, qvel = np.stack([d.qpos for d in datas]), np.stack([d.qvel for d in datas])
       t = np.asarray([d.time for d in datas])
-      gs_next, tau, touchdown, step_length, fell, cmd, row = control(env, pparams, cmd, gs, qpos, qvel, t)
+      gs_next, tau, touchdown, step_length, code, cmd, row = control(env, pparams, cmd, gs, qpos, qvel, t)
       if k:  # the state after step k - 1: as rollout.sim_step's failure check and metrics
-        alive &= ~(np.asarray(fell) | diverged)
+        code = np.where(diverged, rollout.C_DIVERGED, np.asarray(code))
+        cause = np.where(alive & (code != 0), code, cause)
+        alive &= code == 0
         walked += alive
         x_last = np.where(alive, qpos[:, 0], x_last)
         z_sum += np.where(alive, qpos[:, c.Z] * dt, 0.0)
@@ -202,6 +207,6 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
         # The C engine resets a diverged simulation silently (time back to 0): a failure.
         diverged[i] = datas[i].time < (k + 0.5) * dt or datas[i].warning.number[list(_DIVERGED)].any()
   metrics = rollout.Metrics(alive=alive, walked=walked, x_start=x_start, x_last=x_last, hip_z_time=z_sum,
-                            steps=steps, step_sum=step_sum, last_step=last_step)
+                            steps=steps, step_sum=step_sum, last_step=last_step, cause=cause)
   rec = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *samples) if every and samples else None
   return rollout.summarize(metrics, dt), rec, n_steps * dt, log

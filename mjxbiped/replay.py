@@ -155,13 +155,15 @@ def last_strides(log: Strides, k: int) -> tuple[np.ndarray, np.ndarray]:
 
 class Frozen(NamedTuple):
   """Per learner, its final greedy policy walked frozen: seconds walked, whether it walked the
-  whole target, and the gait of a walk that did (`stats.gait_regularity` of its last strides;
-  None where it fell, and under a changing command)."""
+  whole target, the gait of a walk that did (`stats.gait_regularity` of its last strides;
+  None where it fell, and under a changing command), and why one that fell did
+  (`rollout.cause_name`)."""
 
   walked_s: np.ndarray
   walks: np.ndarray
   gait_period: list
   gait_speed_swing_mps: list
+  cause: np.ndarray
 
 
 def frozen(cfg: learn.Config, who: experiment.Learners, agents: agent.AgentState, devices: int | None = None,
@@ -188,7 +190,8 @@ def frozen(cfg: learn.Config, who: experiment.Learners, agents: agent.AgentState
   walks = ~metrics["fell"][:len(who)]
   gaits = [stats.gait_regularity(*last_strides(log, k)) if log is not None and walks[k] else (None, None)
            for k in range(len(who))]
-  return Frozen(metrics["walked_s"][:len(who)], walks, [g[0] for g in gaits], [g[1] for g in gaits])
+  return Frozen(metrics["walked_s"][:len(who)], walks, [g[0] for g in gaits], [g[1] for g in gaits],
+                metrics["cause"][:len(who)])
 
 
 ENGINES = ("mjx", "c")
@@ -221,9 +224,14 @@ def evaluate(saved: Saved, learners: Sequence[int], insts: Sequence[walk.Instanc
 
 
 def grid_table(records: Sequence[dict], grid: dict[str, list[float]]) -> list[dict]:
-  """Per grid cell: learners evaluated, fraction walking the whole duration, their mean speed."""
+  """Per grid cell: walks, fraction walking the whole duration, their mean speed, and why the
+  others ended (`stats.cause_tally`, and its most frequent cause and that one's share)."""
   def walking(rs):
     ok = [r for r in rs if not r["fell"]]
+    tally = stats.cause_tally(r["cause"] for r in rs)
+    cause, share = stats.dominant_cause(tally)
     return dict(learners=len(rs), walking_fraction=len(ok) / max(len(rs), 1),
-                mean_speed_mps=float(np.mean([r["mean_speed_mps"] for r in ok])) if ok else float("nan"))
+                mean_speed_mps=float(np.mean([r["mean_speed_mps"] for r in ok])) if ok else float("nan"),
+                dominant_cause=cause, dominant_cause_share=share,
+                causes="; ".join(f"{n}: {c}" for n, c in tally.items()))
   return results.on_grid(records, grid, walking)

@@ -46,8 +46,8 @@ def write_csv(path, records: Sequence[dict], fields: Sequence[str] | None = None
 
 def metric_record(metrics: dict, k: int) -> dict:
   """Instance k of `rollout.summarize`'s walking metrics as plain numbers."""
-  return {key: (bool(v[k]) if v.dtype == bool else int(v[k]) if key == "steps" else float(v[k]))
-          for key, v in metrics.items()}
+  return {key: (bool(v[k]) if v.dtype == bool else int(v[k]) if key == "steps" else str(v[k]) if v.dtype.kind in "US"
+                else float(v[k])) for key, v in metrics.items()}
 
 
 def on_grid(records: Sequence[dict], grid: dict[str, list[float]], reduce: Callable[[list], dict]) -> list[dict]:

@@ -147,6 +147,35 @@ M2 = Robot(
 ROBOTS = {r.name: r for r in (SPRING_FLAMINGO, M2)}
 
 
+# How each controller constant follows a variant of mass scale μ and length scale λ under the
+# "scaled" gain law (`walk.Instance.gain_law`): exponents (of μ, of λ), from Froude similarity at
+# the same gravity: forces go with M g, torques with M g l, time with √(l / g), so a linear
+# spring (N/m) goes with μ/λ, a linear damper with μ/√λ, a rotational spring (N m/rad) with μλ,
+# a rotational damper with μλ^1.5, B_a (N s, torque per speed) with μ√λ, heights with λ, times
+# and the descent speed with √λ; the fractions of M g (K_au, K_al, eq. 5-6; the lateral K) and
+# the LIP's capture gain are dimensionless. The step width follows the hip spacing elsewhere.
+GAIN_LAWS = dict(
+    k_z=(1, -1), b_z=(1, -0.5), k_pitch=(1, 1), b_pitch=(1, 1.5), k_swing=(1, -1), b_swing=(1, -0.5),
+    lift=(0, 1), t_lift=(0, 0.5), v_descend=(0, 0.5), handover=(0, 0.5), b_ankle=(1, 0.5), k_toe=(0, 0),
+    k_heel=(0, 0), k_foot=(1, 1), b_foot=(1, 1.5), cancel_swing_hip=(0, 0),
+    k_roll=(1, 1), b_roll=(1, 1.5), b_ankle_roll=(1, 0.5), k_side=(0, 0), k_foot_roll=(1, 1), b_foot_roll=(1, 1.5),
+    step_width=(0, 0), k_capture=(0, 0), descent_ramp=(0, 0.5),
+    k_yaw=(1, 1), b_yaw=(1, 1.5), k_foot_yaw=(1, 1), b_foot_yaw=(1, 1.5))
+GAIN_LAW_NAMES = ("nominal", "scaled")
+
+
+def scaled_gains(gains, mass_scale: float, length_scale: float):
+  """A robot's gains (`Gains`, or a 3D robot's) carried to a variant by `GAIN_LAWS`."""
+  return gains._replace(**{f: getattr(gains, f) * mass_scale ** GAIN_LAWS[f][0] * length_scale ** GAIN_LAWS[f][1]
+                           for f in gains._fields})
+
+
+def scaled_lip(lip, length_scale: float):
+  """The LIP heuristic's (a, b) of `policies.lip_foot_placement` (seconds: x_f per m/s) carried
+  to a variant of length scale λ: × √λ."""
+  return tuple(c * length_scale ** 0.5 for c in lip)
+
+
 def register(robot: Robot) -> Robot:
   """Adds `robot` to ROBOTS under its name (then `--robot NAME` and `walk.Instance(robot=NAME)`
   run it); refuses a name already taken."""

@@ -29,6 +29,18 @@ class Bounds(NamedTuple):
 
 S1_BOUNDS = (-0.1, 1.3, 0.5)
 
+# Why a walk ended: the failure bits of `controller.cause` and `controller3d.cause`, C MuJoCo's
+# divergence (`reference`) and a learning trial cut short by its learner (`learn`, target "frozen").
+C_DIVERGED, CUT = 64, 128
+CAUSES = {ctl.V_LOW: "V_l", ctl.V_HIGH: "V_u", ctl.Z_LOW: "Z_l", ctl.NOT_FINITE: "non-finite",
+          controller3d.ROLL: "roll", controller3d.LATERAL: "lateral speed", C_DIVERGED: "C diverged", CUT: "cut"}
+
+
+def cause_name(code: int) -> str:
+  """A cause's bits in words, e.g. "V_u", "V_u+Z_l"; "none" for a walk that did not end."""
+  code = int(code)
+  return "+".join(name for bit, name in CAUSES.items() if code & bit) or "none"
+
 
 class Env(NamedTuple):
   """What one walking instance is: its compiled model, the controller's geometry, gains and
@@ -56,6 +68,7 @@ class Metrics(NamedTuple):
   steps: jax.Array  # touch-downs while alive
   step_sum: jax.Array  # Σ step length over those touch-downs
   last_step: jax.Array  # the latest of them
+  cause: jax.Array  # why it failed (CAUSES' bits), 0 while alive
 
 
 class Sim(NamedTuple):
@@ -94,7 +107,7 @@ def start(model: mjx.Model, qpos, qvel) -> Sim:
   data = mjx.make_data(model).replace(qpos=qpos, qvel=qvel)
   f = jnp.float32(0.0)
   metrics = Metrics(alive=jnp.bool_(True), walked=jnp.int32(0), x_start=qpos[0], x_last=qpos[0],
-                    hip_z_time=f, steps=jnp.int32(0), step_sum=f, last_step=f)
+                    hip_z_time=f, steps=jnp.int32(0), step_sum=f, last_step=f, cause=jnp.int32(0))
   return Sim(data=data, gait=controller_for(model).init_gait(), metrics=metrics, qpos0=qpos, qvel0=qvel)
 
 
@@ -131,7 +144,8 @@ def sim_step(action: str, policy: Callable, env: Env, pparams, sim: Sim, restart
                                lambda obs: policy(pparams, obs), dt)
   d = mjx.step(model, d.replace(ctrl=tau))
   with jax.named_scope("failure"):
-    fell = c.failed(env.bounds, d.qpos, d.qvel)
+    code = c.cause(env.bounds, d.qpos, d.qvel)
+    fell = code != 0
   m = sim.metrics
   alive = m.alive & ~fell
   counted = m.alive & events.touchdown
@@ -145,7 +159,8 @@ def sim_step(action: str, policy: Callable, env: Env, pparams, sim: Sim, restart
                 x_last=jnp.where(alive, d.qpos[0], m.x_last),
                 hip_z_time=m.hip_z_time + jnp.where(alive, d.qpos[c.Z] * dt, 0.0),
                 steps=m.steps + counted, step_sum=m.step_sum + jnp.where(counted, events.step_length, 0.0),
-                last_step=jnp.where(counted, events.step_length, m.last_step))
+                last_step=jnp.where(counted, events.step_length, m.last_step),
+                cause=jnp.where(m.alive & fell, code, m.cause))
   return sim._replace(data=d, gait=gait, metrics=m), events, fell
 
 
@@ -185,4 +200,5 @@ def summarize(m: Metrics, dt: float) -> dict[str, Any]:
   safe = np.maximum(walked, 1e-9)
   return dict(fell=~np.asarray(m.alive), walked_s=walked, distance_m=dist, mean_speed_mps=dist / safe,
               mean_hip_height_m=np.asarray(m.hip_z_time, np.float64) / safe, steps=steps,
-              mean_step_length_m=np.asarray(m.step_sum, np.float64) / np.maximum(steps, 1))
+              mean_step_length_m=np.asarray(m.step_sum, np.float64) / np.maximum(steps, 1),
+              cause=np.asarray([cause_name(c) for c in np.ravel(m.cause)]).reshape(np.shape(m.cause)))

@@ -95,3 +95,21 @@ def frozen_line(f: dict) -> str:
           f"stalled {f['stalled']}, at the trial limit {f['trial_limit']}; simulated per learner median "
           f"{f['sim_s_median']:.0f} s, longest {f['sim_s_max']:.0f} s against {f['paper_sim_s_max']:.0f} s to the "
           f"paper's target ({f['sim_ratio']:.2g}×); evaluation rounds median {f['evaluation_rounds_median']:g}")
+
+
+def cause_tally(names) -> dict:
+  """How many walks ended by each cause (`rollout.cause_name`; walks that did not end left
+  out), the most frequent first."""
+  counts = {}
+  for n in names:
+    if n != "none":
+      counts[n] = counts.get(n, 0) + 1
+  return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def dominant_cause(tally: dict) -> tuple[str, float]:
+  """(the most frequent cause, its share of the ended walks); ("none", 0.0) where none ended."""
+  if not tally:
+    return "none", 0.0
+  name, n = next(iter(tally.items()))
+  return name, n / sum(tally.values())

@@ -34,6 +34,9 @@ class Instance:
   ankle_control: bool = True
   ankle_gain: float | None = None  # B_a of eq. 4 (N s); None: the robot's (robots.Robot.gains)
   hip_spacing_scale: float = 1.0  # a 3D robot's hip spacing (and step width) × this
+  # The controller's gains and the LIP heuristic's (a, b): the robot's own ("nominal", on every
+  # variant) or carried to the variant's mass and lengths ("scaled", robots.GAIN_LAWS).
+  gain_law: str = "nominal"
 
   def __post_init__(self):
     if self.ankle_gain is None and self.robot in robots.ROBOTS:
@@ -49,16 +52,24 @@ class Instance:
     return robots.ROBOTS[self.robot].dims
 
   def record(self) -> dict:
-    """The fields as a dict, without the 3D-only hip spacing scale where it is 1 (so records,
-    tables and run fingerprints of planar runs read as before it existed)."""
+    """The fields as a dict, without the 3D-only hip spacing scale where it is 1 and the gain law
+    where it is nominal (so records, tables and run fingerprints read as before they existed)."""
     d = dataclasses.asdict(self)
     if d["hip_spacing_scale"] == 1.0:
       del d["hip_spacing_scale"]
+    if d["gain_law"] == "nominal":
+      del d["gain_law"]
     return d
 
   def gains(self) -> robots.Gains:
-    """The robot's controller gains with this instance's ankle gain."""
-    return robots.ROBOTS[self.robot].gains._replace(b_ankle=float(self.ankle_gain))
+    """The controller gains of this instance (its ankle gain, under its gain law)."""
+    g = robots.ROBOTS[self.robot].gains._replace(b_ankle=float(self.ankle_gain))
+    return robots.scaled_gains(g, self.mass_scale, self.length_scale) if self.gain_law == "scaled" else g
+
+  def lip(self) -> tuple[float, float]:
+    """The LIP heuristic's (a, b) under this instance's gain law."""
+    lip = robots.ROBOTS[self.robot].lip
+    return robots.scaled_lip(lip, self.length_scale) if self.gain_law == "scaled" else lip
 
   def validate(self):
     """Refuses bad settings with a message naming the field (before anything compiles)."""
@@ -75,6 +86,8 @@ class Instance:
       raise ValueError(f"initial_speed must lie in [0, {v_high}] m/s (inside the failure bounds), got {self.initial_speed}")
     if not isinstance(self.ankle_gain, (int, float)) or not math.isfinite(self.ankle_gain) or self.ankle_gain < 0:
       raise ValueError(f"ankle_gain must be >= 0, got {self.ankle_gain}")
+    if self.gain_law not in robots.GAIN_LAW_NAMES:
+      raise ValueError(f"gain_law: unknown {self.gain_law!r}; known: {', '.join(robots.GAIN_LAW_NAMES)}")
     return self
 
 
@@ -134,7 +147,7 @@ def heuristic_inputs(instances: Sequence[Instance], timestep: float | None = Non
   heuristic, and the time step (`timestep` as in `build_batch`). On a 3D robot the controller's
   frontal formula places the foot sideways."""
   env, dt = build_batch(instances, timestep)
-  coeffs = jnp.asarray([robots.ROBOTS[i.robot].lip for i in instances], jnp.float32)
+  coeffs = jnp.asarray([i.lip() for i in instances], jnp.float32)
   pp = jax.vmap(policies.lip_params)(env.geom, env.gains, env.task, coeffs)
   return (env, pp), dt
 

@@ -73,7 +73,8 @@ def test_c_replay_agrees_with_mjx_over_the_first_strides(both):
     assert len(stride_actions(m, i)) == 2
   # The fall of learner 3 in its second stride, in both, within a few steps of each other.
   assert rm[1]["fell"] and rc[1]["fell"] and abs(rm[1]["walked_s"] - rc[1]["walked_s"]) < 0.01
-  assert not rm[0]["fell"] and not rc[0]["fell"]
+  assert rm[1]["cause"] == rc[1]["cause"] != "none", (rm[1]["cause"], rc[1]["cause"])  # the same bound of eq. 3
+  assert not rm[0]["fell"] and not rc[0]["fell"] and rm[0]["cause"] == rc[0]["cause"] == "none"
   assert rm[0]["walked_s"] == rc[0]["walked_s"] == pytest.approx(DURATION)
 
 

@@ -137,3 +137,25 @@ def test_ankle_torque_bounds_and_limp(setup):
     _, tau_off, _ = ctl.step(ctl.FOOT_X, g, gains, _task(ankle_control=0.0), gs, stand, qd.at[0].set(speed), policy, DT)
     np.testing.assert_allclose(tau[2], expect + grav, rtol=1e-3)
     np.testing.assert_allclose(tau_off[2], grav, atol=1e-3)
+
+
+def test_failure_cause_names_each_bound_it_crosses():
+  """controller.cause sets one bit per bound of eq. 3 the state is past (several at once), and
+  controller3d.cause adds the frontal plane's; rollout.cause_name spells them."""
+  from mjxbiped import controller3d, rollout
+  b = rollout.Bounds(*map(jnp.float32, rollout.S1_BOUNDS))
+  q, v = jnp.asarray([0.0, 0.8, 0.0]), jnp.asarray([0.7, 0.0, 0.0])
+  name = lambda q, v: rollout.cause_name(ctl.cause(b, q, v))
+  assert name(q, v) == "none" and not ctl.failed(b, q, v)
+  assert name(q, v.at[0].set(-0.2)) == "V_l"
+  assert name(q, v.at[0].set(1.4)) == "V_u"
+  assert name(q.at[1].set(0.4), v.at[0].set(1.4)) == "V_u+Z_l" and ctl.failed(b, q.at[1].set(0.4), v)
+  assert name(q.at[2].set(jnp.nan), v) == "non-finite"
+  b3 = controller3d.Bounds3D(*b, roll=jnp.float32(0.5), lateral_speed=jnp.float32(0.8))
+  q3 = jnp.zeros(7).at[2].set(0.8).at[3].set(1.0)  # level, upright
+  v3 = jnp.zeros(6).at[0].set(0.7)
+  assert rollout.cause_name(controller3d.cause(b3, q3, v3)) == "none"
+  tilted = q3.at[3:7].set(jnp.asarray([jnp.cos(0.3), jnp.sin(0.3), 0.0, 0.0]))  # roll 0.6 rad
+  assert rollout.cause_name(controller3d.cause(b3, tilted, v3.at[1].set(-0.9))) == "roll+lateral speed"
+  sag, front = controller3d.failed_planes(b3, q3, v3.at[0].set(1.4))
+  assert bool(sag) and not bool(front)

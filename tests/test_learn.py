@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import train
-from mjxbiped import agent, cli, experiment, learn, replay, walk
+from mjxbiped import agent, cli, experiment, learn, replay, rollout, stats, walk
 
 TARGET_S = 5.0
 CFG = learn.Config(implementation="s1", max_trials=12, target_s=TARGET_S)
@@ -183,16 +183,26 @@ def test_stride_log(trained):
 def test_summary_records(trained, tmp_path):
   ln, info, _ = trained
   records = experiment.summary(CFG, WHO, ln, info["dt"])
-  swept = [n for n in cli.SWEPT if n != "hip_spacing_scale"]  # a 3D robot's only: not in a planar one's records
+  # A 3D robot's hip spacing and a gain law other than the nominal one: not in these records.
+  swept = [n for n in cli.SWEPT if n not in ("hip_spacing_scale", "gain_law")]
   fields = {"learner", "seed", "condition", "implementation", *swept, "trials_to_target",
             "success", "done", "trials_run", "max_trials", "fell", "walked_s", "distance_m", "mean_speed_mps",
-            "mean_hip_height_m", "steps", "mean_step_length_m", "sim_s"}
+            "mean_hip_height_m", "steps", "mean_step_length_m", "sim_s", "cause", "trial_causes"}
   assert len(records) == len(WHO)
   for k, r in enumerate(records):
     assert set(r) == fields, set(r) ^ fields
     inst = WHO.conditions[WHO.cond[k]]
     assert (r["learner"], r["seed"], r["condition"], r["implementation"]) == (k, WHO.seeds[k], WHO.cond[k], "s1")
     assert all(r[f] == getattr(inst, f) for f in swept)
+    # Every trial that fell says why (the bounds of eq. 3 it crossed), one that walked does not;
+    # the walking metrics' cause is the last trial's.
+    ran = r["trials_run"]
+    names = [rollout.cause_name(c) for c in ln.causes[k, :ran]]
+    walked = ln.curve[k, :ran] >= TARGET_S - 1e-3
+    assert all((n == "none") == w for n, w in zip(names, walked)), (names, ln.curve[k, :ran])
+    assert set(names) <= {"none", "V_l", "V_u", "Z_l", "V_l+Z_l", "V_u+Z_l"}
+    assert r["trial_causes"] == stats.cause_tally(names) and r["cause"] == names[-1]
+    assert sum(r["trial_causes"].values()) == ran - r["success"]
     # The simulated time until done: every trial run, and the step of each fall.
     assert r["sim_s"] == pytest.approx(np.nansum(ln.curve[k]) + 0.002 * (r["trials_run"] - r["success"]), abs=1e-3)
     ttt = int(ln.trials_to_target[k])
@@ -208,6 +218,8 @@ def test_summary_records(trained, tmp_path):
   rows = list(csv.DictReader(open(tmp_path / "c.csv")))
   assert len(rows) == sum(r["trials_run"] for r in records)
   assert [int(r["trial"]) for r in rows if r["learner"] == "0"] == list(range(1, records[0]["trials_run"] + 1))
+  assert [r["cause"] for r in rows if r["learner"] == "0"] == [rollout.cause_name(c) for c in
+                                                              ln.causes[0, :records[0]["trials_run"]]]
 
 
 # --- the frozen target --------------------------------------------------------------------------

@@ -61,8 +61,26 @@ def test_ankle_gain_reaches_the_physics():
   assert records[0]["distance_m"] != records[1]["distance_m"]
 
 
+def test_scaled_gains_walk_the_light_short_corner():
+  """Spring Flamingo at mass ×0.6, length ×0.8: under the nominal gains the explicit foot-flat
+  damper tips the light foot and the walk ends by V_l within 0.2 s, before a step; the gains
+  carried to the variant (robots.GAIN_LAWS) walk on. The nominal robot's scaled gains are its own."""
+  corner = dict(mass_scale=0.6, length_scale=0.8)
+  insts = [walk.Instance(**corner), walk.Instance(**corner, gain_law="scaled")]
+  records, _ = walk.run_heuristic(insts, 1.0, record_every=0)
+  assert records[0]["fell"] and records[0]["cause"] == "V_l" and records[0]["walked_s"] < 0.2, records[0]
+  assert not records[1]["fell"], records[1]
+  n, g = insts[0].gains(), insts[1].gains()
+  assert g.b_foot == pytest.approx(n.b_foot * 0.6 * 0.8 ** 1.5) and g.k_z == pytest.approx(n.k_z * 0.6 / 0.8)
+  assert g.b_ankle == pytest.approx(n.b_ankle * 0.6 * 0.8 ** 0.5) and g.k_toe == n.k_toe
+  assert insts[1].lip() == pytest.approx(tuple(c * 0.8 ** 0.5 for c in insts[0].lip()))
+  assert walk.Instance(gain_law="scaled").gains() == walk.Instance().gains()
+  assert "gain_law" not in insts[0].record() and insts[1].record()["gain_law"] == "scaled"
+
+
 @pytest.mark.parametrize("argv,needle", [
     (["--robot", "atlas"], "robot"),
+    (["--gain-law", "stiff"], "gain_law: unknown 'stiff'"),
     (["--mass-scale", "1.2:0.8:3"], "mass-scale"),
     (["--length-scale", "0:1.1:3"], "length_scale"),
     (["--mass-scale", "-1"], "mass_scale"),
