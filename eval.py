@@ -25,6 +25,7 @@ those of --compare, and the LIP heuristic) walk each schedule of ẋ_d instead, 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import pathlib
 import sys
 import time
@@ -33,7 +34,7 @@ import jax
 import numpy as np
 
 from mjxbiped import kinematics3d as k3
-from mjxbiped import checkpoint, cli, plots, reference, replay, results, robots, speed, tracking, walk
+from mjxbiped import checkpoint, cli, plots, policies, reference, replay, results, robots, rollout, speed, stats, tracking, walk
 from mjxbiped import controller as ctl
 
 STICK_WINDOW = 2.0  # s: the stick diagram shows the last seconds of the walk (the steady gait)
@@ -78,7 +79,7 @@ def parse_args(argv=None):
 
 # train.py's swept options but the step length and the desired speed.
 EVAL_SWEPT = tuple(n for n in cli.SWEPT if n not in ("step_length", "desired_speed"))
-VARIANT = ("robot", "mass_scale", "length_scale", "hip_spacing_scale")  # what --checkpoint may vary; the task is the run's
+VARIANT = ("robot", "mass_scale", "length_scale", "hip_spacing_scale", "gain_law", *walk.PERTURB_DEFAULTS)  # what --checkpoint may vary; the task is the run's
 
 
 PLOTS = ("stick_diagram.png", "time_series_start.png", "time_series.png")  # of the plotted instance
@@ -169,6 +170,57 @@ def check_common(args):
     raise ValueError(f"--duration must be positive, got {args.duration}")
 
 
+def heuristic_c_disturbed(instances, duration, timestep):
+  """The LIP heuristic's walks on C MuJoCo under disturbances: one batch (`reference.walk_batch`,
+  controller in float64), records as `reference.walk_c`'s."""
+  (env, pp), dt = walk.heuristic_inputs(instances, timestep)
+  metrics, _, seconds, _ = reference.walk_batch(ctl.FOOT_X, policies.lip_foot_placement, jax.device_get(pp), instances,
+                                                rollout.S1_BOUNDS, duration, timestep=dt)
+  return [dict(**results.metric_record(metrics, k), **inst.record(), duration_s=seconds, engine="c")
+          for k, inst in enumerate(instances)]
+
+
+DISTURBANCES = dict(push="push (N s, forward)", lateral_push="lateral push (N s, toward +y)", slope="slope (degrees, uphill +)",
+                    sensor_noise="sensor noise σ (m, rad; 10 σ on rates)", push_phase="push phase (fraction of the swing time)")
+
+
+def disturbance_sweeps(out, groups: dict, swept, duration):
+  """For each disturbance swept over several magnitudes: per group of walkers (label → records)
+  the fraction walking the whole `duration` at each magnitude, the magnitudes where it falls
+  to one half (`stats.half_fall`) and the most frequent cause of the falls; disturbances.json,
+  disturbances.csv and disturbance_<name>.png. Returns the summary."""
+  summary, rows = {}, []
+  for name, label in DISTURBANCES.items():
+    values = swept.get(name, [])
+    if len(values) < 2:
+      continue
+    curves, summary[name] = {}, {}
+    for group, recs in groups.items():
+      fractions = []
+      for v in values:
+        rs = [r for r in recs if abs(r.get(name, walk.PERTURB_DEFAULTS[name]) - v) < 1e-9]
+        walked = [not r["fell"] for r in rs]
+        fractions.append(float(np.mean(walked)) if rs else float("nan"))
+        cause, share = stats.dominant_cause(stats.cause_tally(r["cause"] for r in rs))
+        rows.append(dict(disturbance=name, magnitude=v, group=group, walkers=len(rs), walking_fraction=fractions[-1],
+                         dominant_cause=cause, dominant_cause_share=share))
+      below, above = stats.half_fall(values, fractions)
+      summary[name][group] = dict(magnitudes=list(values), walking_fraction=fractions, half_fall_below=below,
+                                  half_fall_above=above)
+      curves[group] = (values, fractions)
+    plots.disturbance_curves(curves, label, out / f"disturbance_{name}.png",
+                             f"walking {duration:g} s against the {label.split(' (')[0]}")
+  if rows:
+    results.write_csv(out / "disturbances.csv", rows)
+    results.write_json(out / "disturbances.json", summary)
+    for name, per in summary.items():
+      for group, s in per.items():
+        half = ", ".join(f"{w} {v:.3g}" for w, v in (("below", s["half_fall_below"]), ("above", s["half_fall_above"]))
+                         if v is not None) or "not within the range run"
+        print(f"  {name:13s} {group:28s} half of the walkers fall at: {half}")
+  return summary
+
+
 def grid_maps(out, records, swept, duration, who: str):
   """Over a mass × length grid, per robot: robustness.csv, and maps of the fraction walking, their
   mean speed and the most frequent reason the others' walks ended."""
@@ -196,7 +248,8 @@ def main_checkpoint(args):
     given = [n for n in EVAL_SWEPT if n not in VARIANT and getattr(args, n) is not None]
     if given:
       raise ValueError(f"--{given[0].replace('_', '-')}: with --checkpoint the task is the run's; "
-                       "only --robot, --mass-scale, --length-scale, --hip-spacing-scale and --grid vary the robot")
+                       "only the robot (--robot, --mass-scale, --length-scale, --hip-spacing-scale, --grid), --gain-law and "
+                       "the disturbances (--slope, --push..., --sensor-noise, --noise-seed) vary")
     if args.policy is not None:
       raise ValueError("--policy: with --checkpoint the policies are the saved learners' (greedy)")
     check_common(args)
@@ -232,6 +285,16 @@ def main_checkpoint(args):
 
   if "mass_scale" in swept and "length_scale" in swept:
     grid_maps(out, records, swept, args.duration, f"learner(s), {saved.cfg.implementation}")
+  if any(len(swept.get(n, ())) > 1 for n in DISTURBANCES):  # the learners beside the LIP heuristic, same disturbances
+    # The robot's own task (T_s 0.3 s, the LIP placement) on each variant and disturbance, once.
+    plain = [walk.Instance(**{n: getattr(i, n) for n in VARIANT}) for i in insts]
+    plain = list({tuple(sorted(p.record().items())): p for p in plain}.values())
+    print(f"the LIP heuristic under the same disturbances: {len(plain)} walk(s) ...", flush=True)
+    heur = (walk.run_heuristic(plain, args.duration, record_every=0, timestep=args.timestep)[0] if args.engine == "mjx"
+            else heuristic_c_disturbed(plain, args.duration, args.timestep))
+    results.write_csv(out / "heuristic_metrics.csv", heur)
+    disturbance_sweeps(out, {f"learners ({saved.cfg.implementation})": records, "LIP heuristic": heur}, swept,
+                       args.duration)
 
   k = args.plot_instance
   _, series = replay.evaluate(saved, [learners[k // len(variants)]], [insts[k]], args.duration,
@@ -332,12 +395,14 @@ def main(argv=None):
   if args.engine == "mjx":
     records, series = walk.run_heuristic(instances, args.duration, timestep=args.timestep)
   else:
-    records = [reference.walk_c(inst, args.duration, timestep=args.timestep)[0] for inst in instances]
+    records = (heuristic_c_disturbed(instances, args.duration, args.timestep) if any(i.perturbed for i in instances)
+               else [reference.walk_c(inst, args.duration, timestep=args.timestep)[0] for inst in instances])
     series = None
   wall = time.perf_counter() - t0
   write_records(out, records, args.duration, wall, cli.format_metrics)
   if len(swept.get("mass_scale", ())) > 1 and len(swept.get("length_scale", ())) > 1:
     grid_maps(out, records, swept, args.duration, "walk(s) of the LIP heuristic")
+  disturbance_sweeps(out, {"LIP heuristic": records}, swept, args.duration)
   if series is not None:
     k = args.plot_instance
     one = cli.take(series, k)

@@ -30,6 +30,14 @@ SWEPT = {
     "hip_spacing_scale": (float, "1.0", "factor on a 3D robot's hip spacing and step width (m2_3d only)"),
     "gain_law": (str, "nominal", "the controller's gains: nominal (the robot's on every variant) or scaled "
                                  "(carried to each variant's mass and lengths, docs/modelling.md)"),
+    # Disturbances (walk.Instance): a sweep over one gives the fraction walking against its magnitude.
+    "slope": (float, "0", "ground slope in degrees, uphill positive, within ±30"),
+    "push": (float, "0", "one forward push on the body, an impulse in N s (negative: backward)"),
+    "lateral_push": (float, "0", "one sideways push toward +y in N s (m2_3d only), with --push's timing"),
+    "push_phase": (float, "0.5", "when the push comes: this fraction of the swing time into its stride, in [0, 1]"),
+    "push_stride": (int, "10", "the push's stride: the one after this many touch-downs"),
+    "sensor_noise": (float, "0", "σ of Gaussian noise on every position the controller reads (m, rad); 10 σ on rates"),
+    "noise_seed": (int, "0", "the sensor noise's draws (a list gives several realisations)"),
 }
 
 

@@ -341,3 +341,17 @@ def cause_map(table, ms, ls, path, title: str, fraction="walking_fraction", labe
   bar.set_ticks(range(len(names)), labels=["none (all walked)" if n == "none" else n for n in names])
   bar.minorticks_off()
   return _save(fig, path, title)
+
+
+def disturbance_curves(curves: dict, xlabel: str, path, title: str):
+  """Fraction of walkers that walk the whole duration against a disturbance's magnitude, one
+  line per group (e.g. the learners and the LIP heuristic): `curves` label → (magnitudes,
+  fractions); the 50 % line drawn, where the half-fall magnitudes are read."""
+  fig = _figure(6.0, 3.8)
+  ax = fig.add_subplot()
+  for label, (x, y) in curves.items():
+    ax.plot(x, y, marker="o", label=label)
+  ax.axhline(0.5, color="0.6", lw=0.8, ls="--")
+  ax.set(xlabel=xlabel, ylabel="fraction walking the whole walk", ylim=(-0.03, 1.03))
+  ax.legend(loc="best", fontsize="small")
+  return _save(fig, path, title)

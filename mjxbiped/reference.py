@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from mjxbiped import controller as ctl
+from mjxbiped import kinematics as kin
 from mjxbiped import policies, robots, rollout, speed, walk
 
 
@@ -90,7 +91,9 @@ def walk_c(inst: walk.Instance, duration: float, solver: str = "fast", timestep:
   return dict(fell=code != 0, cause=rollout.cause_name(code), walked_s=walked_s, distance_m=dist,
               mean_speed_mps=dist / max(walked_s, 1e-9),
               mean_hip_height_m=z_sum / max(walked_s, 1e-9), steps=steps,
-              mean_step_length_m=step_sum / max(steps, 1), robot=inst.robot, mass_scale=inst.mass_scale,
+              mean_step_length_m=step_sum / max(steps, 1),
+              **{n: v for n, v in inst.record().items() if n == "gain_law" or n in walk.PERTURB_DEFAULTS},
+              robot=inst.robot, mass_scale=inst.mass_scale,
               length_scale=inst.length_scale, solver=solver, engine="c"), wall
 
 
@@ -133,6 +136,10 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
   if len({p.dims for p in ps}) > 1:
     raise ValueError("robot: planar and 3D robots cannot share a batch (their models differ in layout)")
   models = [robots.build_model(p, timestep) for p in ps]
+  perturbed = any(i.perturbed for i in insts)
+  for m, i in zip(models, insts):  # the slope: gravity tilted in the sagittal plane, as walk.build_batch
+    if i.slope:
+      m.opt.gravity[:] = (-kin.G * np.sin(np.radians(i.slope)), 0.0, -kin.G * np.cos(np.radians(i.slope)))
   c = rollout.controller_for(models[0])
   datas = [mujoco.MjData(m) for m in models]
   dt, n = float(models[0].opt.timestep), len(insts)
@@ -143,14 +150,22 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
   with jax.enable_x64(True), jax.default_device(jax.local_devices(backend="cpu")[0]):
     task = ctl.Task(*(np.asarray([float(getattr(i, f)) for i in insts]) for f in ctl.Task._fields))
     # No MJX model: C MuJoCo steps the instances' own MjModels.
+    perturb = None
+    if perturbed:
+      perturb = rollout.Perturb(*(np.asarray([getattr(i, f) for i in insts], np.int32 if f in ("push_stride", "noise_seed")
+                                             else np.float64)
+                                  for f in ("push", "lateral_push", "push_phase", "push_stride", "sensor_noise", "noise_seed")))
     env = rollout.Env(model=None, geom=stack([robots.geometry(p, xp=np) for p in ps]),
                       gains=stack([i.gains() for i in insts]), task=task,
-                      bounds=walk.make_bounds(ps[0].dims, bounds, n, xp=np))
+                      bounds=walk.make_bounds(ps[0].dims, bounds, n, xp=np), perturb=perturb)
     env, pparams, cmd = _wide((env, pparams, commands))
 
     @jax.jit
-    def control(env, pparams, cmd, gs, qpos, qvel, t):
-      def one(env, pp, cmd, gs, q, v, t):
+    def control(env, pparams, cmd, gs, qpos, qvel, t, k, touchdowns):
+      def one(env, pp, cmd, gs, q, v, t, touchdowns):
+        true_q, true_v = q, v
+        if env.perturb is not None:  # what the controller reads, as rollout.sim_step
+          q, v = rollout.noisy(env.perturb, q, v, k)
         task, pol, row = env.task, (lambda o: policy(pp, o)), None
         if cmd is not None:  # as speed.simulate: the stride's ẋ_d is fixed at its start
           ev = c.events(env.geom, env.gains, env.task, gs, q, v)
@@ -158,8 +173,9 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
           task, pol = speed.task_at(env.task, cmd.speed, scale_step), (lambda o: policy(pp, o, cmd.speed))
           row = (ev.stride_start, cmd.speed, ev.vpcom_speed)
         gs, tau, ev = c.step(action, env.geom, env.gains, task, gs, q, v, pol, dt)
-        return gs, tau, ev.touchdown, ev.step_length, c.cause(env.bounds, q, v), cmd, row
-      return jax.vmap(one)(env, pparams, cmd, gs, qpos, qvel, t)
+        push = (0.0, 0.0) if env.perturb is None else rollout.push_force(env.perturb, gs, touchdowns, dt)
+        return gs, tau, ev.touchdown, ev.step_length, c.cause(env.bounds, true_q, true_v), cmd, row, push
+      return jax.vmap(one)(env, pparams, cmd, gs, qpos, qvel, t, touchdowns)
 
     qpos0, qvel0 = jax.vmap(c.standing_start)(env.geom, env.task, env.gains)
     for d, q, v in zip(datas, np.asarray(qpos0, np.float64), np.asarray(qvel0, np.float64)):
@@ -176,7 +192,8 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
     for k in range(n_steps + 1):
       qpos, qvel = np.stack([d.qpos for d in datas]), np.stack([d.qvel for d in datas])
       t = np.asarray([d.time for d in datas])
-      gs_next, tau, touchdown, step_length, code, cmd, row = control(env, pparams, cmd, gs, qpos, qvel, t)
+      gs_next, tau, touchdown, step_length, code, cmd, row, push = control(env, pparams, cmd, gs, qpos, qvel, t, k,
+                                                                           steps)
       if k:  # the state after step k - 1: as rollout.sim_step's failure check and metrics
         code = np.where(diverged, rollout.C_DIVERGED, np.asarray(code))
         cause = np.where(alive & (code != 0), code, cause)
@@ -201,8 +218,10 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
       step_sum += np.where(counted, np.asarray(step_length), 0.0)
       last_step = np.where(counted, np.asarray(step_length), last_step)
       tau = np.asarray(tau)
+      push = np.stack([np.asarray(push[0]), np.asarray(push[1])], axis=1) * np.ones((n, 2))
       for i in np.flatnonzero(alive):
         datas[i].ctrl[:] = tau[i]
+        datas[i].xfrc_applied[rollout.TORSO, :2] = push[i]
         mujoco.mj_step(models[i], datas[i])
         # The C engine resets a diverged simulation silently (time back to 0): a failure.
         diverged[i] = datas[i].time < (k + 0.5) * dt or datas[i].warning.number[list(_DIVERGED)].any()

@@ -37,9 +37,12 @@ def open_csv(path):
 
 
 def write_csv(path, records: Sequence[dict], fields: Sequence[str] | None = None):
-  """One row per record; the columns are `fields` (default: the first record's keys)."""
+  """One row per record; the columns are `fields` (default: every record's keys, in order of
+  first appearance; a record without one leaves its cell empty)."""
+  if fields is None:
+    fields = list(dict.fromkeys(k for r in records for k in r))
   with open(path, "w", newline="") as f:
-    w = csv.DictWriter(f, list(records[0]) if fields is None else fields)
+    w = csv.DictWriter(f, fields)
     w.writeheader()
     w.writerows(records)
 

@@ -42,21 +42,62 @@ def cause_name(code: int) -> str:
   return "+".join(name for bit, name in CAUSES.items() if code & bit) or "none"
 
 
+class Perturb(NamedTuple):
+  """Disturbances of a walk (`walk.Instance`'s slope, push and sensor noise; the slope lives in
+  the model's gravity): one horizontal push on the body, and noise on the state the controller
+  and the policy read."""
+
+  push: jax.Array  # impulse along +x (N s), given in one physics step ...
+  lateral_push: jax.Array  # ... and along +y (a 3D robot's)
+  push_phase: jax.Array  # at this fraction of the swing time into the stride ...
+  push_stride: jax.Array  # ... that begins after this many touch-downs
+  noise: jax.Array  # σ of Gaussian noise on every qpos entry read (m, rad); 10 σ on every qvel entry (per s)
+  noise_seed: jax.Array  # the noise's draws: fold_in(key(noise_seed), physics step)
+
+
 class Env(NamedTuple):
   """What one walking instance is: its compiled model, the controller's geometry, gains and
-  task, and its failure bounds. Batched (`walk.build_batch`), every leaf carries a leading
-  instance axis, except the model's static (numpy) fields."""
+  task, its failure bounds and its disturbances (None: none in the batch). Batched
+  (`walk.build_batch`), every leaf carries a leading instance axis, except the model's static
+  (numpy) fields."""
 
   model: mjx.Model
   geom: Geometry
   gains: ctl.Gains
   task: ctl.Task
   bounds: Bounds
+  perturb: Perturb | None = None
 
 
 def env_axes(env: Env) -> Env:
   """`in_axes` for a batched `Env`."""
-  return Env(model_axes(env.model), 0, 0, 0, 0)
+  return Env(model_axes(env.model), 0, 0, 0, 0, None if env.perturb is None else 0)
+
+
+TORSO = 1  # the body a push acts on (the first after the world, in every robot's tree)
+
+
+def sensed(env: Env, data):
+  """(qpos, qvel) as the controller reads them (`noisy` under `env.perturb`)."""
+  if env.perturb is None:
+    return data.qpos, data.qvel
+  return noisy(env.perturb, data.qpos, data.qvel, jnp.round(data.time / env.model.opt.timestep).astype(jnp.int32))
+
+
+def noisy(p: Perturb, qpos, qvel, step):
+  """`p`'s sensor noise added to (qpos, qvel) at physics step `step`: drawn afresh each step, in
+  float32 and the same in every engine."""
+  kq, kv = jax.random.split(jax.random.fold_in(jax.random.key(p.noise_seed), step))
+  nq, nv = jax.random.normal(kq, qpos.shape), jax.random.normal(kv, qvel.shape)
+  return qpos + p.noise * nq.astype(qpos.dtype), qvel + 10.0 * p.noise * nv.astype(qvel.dtype)
+
+
+def push_force(p: Perturb, gait, touchdowns, dt):
+  """The force (x, y) on the body over this physics step: the push's impulse / dt in the step
+  where the stride after `push_stride` touch-downs reaches `push_phase` of its swing time."""
+  at = p.push_phase * gait.swing_time
+  now = (~gait.handover & ~gait.fresh & (touchdowns == p.push_stride) & (gait.t >= at) & (gait.t - dt < at))
+  return jnp.where(now, p.push / dt, 0.0), jnp.where(now, p.lateral_push / dt, 0.0)
 
 
 class Metrics(NamedTuple):
@@ -140,8 +181,11 @@ def sim_step(action: str, policy: Callable, env: Env, pparams, sim: Sim, restart
   dt = model.opt.timestep
   c = controller_for(model)
   with jax.named_scope("controller"):  # named scopes label the compiled kernels (bench/step_profile.py)
-    gait, tau, events = c.step(action, env.geom, env.gains, env.task, sim.gait, d.qpos, d.qvel,
+    gait, tau, events = c.step(action, env.geom, env.gains, env.task, sim.gait, *sensed(env, d),
                                lambda obs: policy(pparams, obs), dt)
+  if env.perturb is not None:
+    fx, fy = push_force(env.perturb, gait, sim.metrics.steps, dt)
+    d = d.replace(xfrc_applied=d.xfrc_applied.at[TORSO, 0].set(fx).at[TORSO, 1].set(fy))
   d = mjx.step(model, d.replace(ctrl=tau))
   with jax.named_scope("failure"):
     code = c.cause(env.bounds, d.qpos, d.qvel)

@@ -113,3 +113,24 @@ def dominant_cause(tally: dict) -> tuple[str, float]:
     return "none", 0.0
   name, n = next(iter(tally.items()))
   return name, n / sum(tally.values())
+
+
+def half_fall(magnitudes, fractions) -> tuple[float | None, float | None]:
+  """Where the fraction walking first falls to 0.5 going down and up from the magnitude nearest
+  0, linearly interpolated between the magnitudes run: (below, above); None where it stays
+  above 0.5 within the range (and both None where it is below 0.5 at the start)."""
+  x, y = (np.asarray(v, np.float64) for v in (magnitudes, fractions))
+  order = np.argsort(x)
+  x, y = x[order], y[order]
+  i0 = int(np.argmin(np.abs(x)))
+  if y[i0] < 0.5:
+    return None, None
+  def walk(indices):
+    prev = i0
+    for i in indices:
+      if y[i] < 0.5:
+        t = (y[prev] - 0.5) / (y[prev] - y[i])
+        return float(x[prev] + t * (x[i] - x[prev]))
+      prev = i
+    return None
+  return walk(range(i0 - 1, -1, -1)), walk(range(i0 + 1, len(x)))

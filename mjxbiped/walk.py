@@ -17,9 +17,14 @@ import numpy as np
 
 from mjxbiped import controller as ctl
 from mjxbiped import controller3d
+from mjxbiped import kinematics as kin
 from mjxbiped import policies, results, robots, rollout
 
 SWING_TIME_RANGE = (0.20, 1.00)  # s; the paper's action set of Tables III–IV
+MAX_SLOPE = 30.0  # degrees: steeper ground than a biped's foot holds without a grip model
+# The disturbance fields of an Instance and their defaults (no disturbance); records leave them out there.
+PERTURB_DEFAULTS = dict(slope=0.0, push=0.0, lateral_push=0.0, push_phase=0.5, push_stride=10, sensor_noise=0.0,
+                        noise_seed=0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,6 +42,19 @@ class Instance:
   # The controller's gains and the LIP heuristic's (a, b): the robot's own ("nominal", on every
   # variant) or carried to the variant's mass and lengths ("scaled", robots.GAIN_LAWS).
   gain_law: str = "nominal"
+  # Disturbances (rollout.Perturb; none by default): the ground's slope in degrees (uphill
+  # positive: gravity tilted by it in the sagittal plane, so the controller reads heights and
+  # angles in the slope's frame); one push on the body, an impulse in N s forward (and, on a 3D
+  # robot, sideways toward +y) at `push_phase` of the swing time into the stride after
+  # `push_stride` touch-downs; Gaussian noise of σ `sensor_noise` on every position the
+  # controller reads (m, rad) and 10 σ on every rate (per s), its draws from `noise_seed`.
+  slope: float = 0.0
+  push: float = 0.0
+  lateral_push: float = 0.0
+  push_phase: float = 0.5
+  push_stride: int = 10
+  sensor_noise: float = 0.0
+  noise_seed: int = 0
 
   def __post_init__(self):
     if self.ankle_gain is None and self.robot in robots.ROBOTS:
@@ -59,7 +77,14 @@ class Instance:
       del d["hip_spacing_scale"]
     if d["gain_law"] == "nominal":
       del d["gain_law"]
+    for name, default in PERTURB_DEFAULTS.items():
+      if d[name] == default:
+        del d[name]
     return d
+
+  @property
+  def perturbed(self) -> bool:
+    return any(getattr(self, n) != v for n, v in PERTURB_DEFAULTS.items())
 
   def gains(self) -> robots.Gains:
     """The controller gains of this instance (its ankle gain, under its gain law)."""
@@ -88,6 +113,19 @@ class Instance:
       raise ValueError(f"ankle_gain must be >= 0, got {self.ankle_gain}")
     if self.gain_law not in robots.GAIN_LAW_NAMES:
       raise ValueError(f"gain_law: unknown {self.gain_law!r}; known: {', '.join(robots.GAIN_LAW_NAMES)}")
+    for name in ("slope", "push", "lateral_push", "push_phase", "sensor_noise"):
+      if not math.isfinite(getattr(self, name)):
+        raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
+    if not -MAX_SLOPE <= self.slope <= MAX_SLOPE:
+      raise ValueError(f"slope must lie within ±{MAX_SLOPE:g} degrees, got {self.slope}")
+    if not 0 <= self.push_phase <= 1:
+      raise ValueError(f"push_phase must lie in [0, 1] (a fraction of the swing time), got {self.push_phase}")
+    if self.push_stride != int(self.push_stride) or self.push_stride < 0:
+      raise ValueError(f"push_stride must be a whole number of touch-downs >= 0, got {self.push_stride}")
+    if self.sensor_noise < 0:
+      raise ValueError(f"sensor_noise must be >= 0, got {self.sensor_noise}")
+    if self.lateral_push and self.dims == 2:
+      raise ValueError(f"lateral_push: {self.robot!r} is planar (no sideways motion); a 3D robot's only")
     return self
 
 
@@ -129,8 +167,17 @@ def build_batch(instances: Sequence[Instance], timestep: float | None = None,
   geom = jax.tree.map(lambda x: x[index], _stack(geoms))
   gains = _stack([inst.gains() for inst in instances])
   n = len(instances)
+  perturb = None
+  if any(i.perturbed for i in instances):  # static: undisturbed batches compile as before
+    slope = np.radians(field("slope")).astype(np.float64)
+    gravity = np.stack([-kin.G * np.sin(slope), np.zeros(n), -kin.G * np.cos(slope)], axis=1)
+    model = model.replace(opt=model.opt.replace(gravity=jnp.asarray(gravity, jnp.float32)))
+    perturb = rollout.Perturb(push=field("push"), lateral_push=field("lateral_push"), push_phase=field("push_phase"),
+                              push_stride=field("push_stride", int).astype(np.int32),
+                              noise=field("sensor_noise"), noise_seed=field("noise_seed", int).astype(np.int32))
+    perturb = jax.tree.map(jnp.asarray, perturb)
   env = rollout.Env(model=model, geom=geom, gains=gains, task=jax.tree.map(jnp.asarray, task),
-                    bounds=make_bounds(instances[0].dims, bounds, n))
+                    bounds=make_bounds(instances[0].dims, bounds, n), perturb=perturb)
   return env, float(models[0].opt.timestep)
 
 
@@ -174,6 +221,7 @@ def run_heuristic(instances: Sequence[Instance], duration: float, record_every: 
     r.update(robot=inst.robot, mass_scale=inst.mass_scale, length_scale=inst.length_scale,
              **({"hip_spacing_scale": inst.hip_spacing_scale} if inst.dims == 3 else {}),
              swing_time=inst.swing_time, initial_speed=inst.initial_speed,
-             ankle_control=inst.ankle_control, ankle_gain=inst.ankle_gain, duration_s=n_steps * dt)
+             ankle_control=inst.ankle_control, ankle_gain=inst.ankle_gain, duration_s=n_steps * dt,
+             **{n: v for n, v in inst.record().items() if n == "gain_law" or n in PERTURB_DEFAULTS})
     records.append(r)
   return records, jax.device_get(rec)

@@ -76,3 +76,11 @@ def test_the_ring_of_last_strides_reads_back_in_order():
   np.testing.assert_array_equal(v, 10 + a)
   a, _ = replay.last_strides(ring(5), 0)
   np.testing.assert_array_equal(a, np.arange(5))
+
+
+def test_half_fall_interpolates_from_the_undisturbed_magnitude_outwards():
+  from mjxbiped import stats as st
+  assert st.half_fall([0, 2, 4, 6], [1.0, 0.9, 0.4, 0.0]) == (None, pytest.approx(2 + 0.4 / 0.5 * 2))
+  assert st.half_fall([-4, -2, 0, 2, 4], [0.0, 0.6, 1.0, 1.0, 0.2]) == (pytest.approx(-2 - 0.1 / 0.6 * 2),
+                                                                       pytest.approx(2 + 0.5 / 0.8 * 2))
+  assert st.half_fall([0, 1], [0.3, 0.0]) == (None, None)  # fallen already without the disturbance

@@ -174,6 +174,9 @@ def test_every_figure_fits_its_canvas(tmp_path, figures):
                                                                 ["V_u+Z_l", "Z_l", "V_u", "none", "lateral speed", "none"])]
   plots.cause_map(causes, [0.6, 0.94, 1.4], [0.8, 1.2], tmp_path / "causes.png",
                   "spring_flamingo: 64 walk(s) of the LIP heuristic: why walks ended")
+  plots.disturbance_curves({"learners (s1)": ([0, 2, 4, 6], [1.0, 0.9, 0.4, 0.0]),
+                            "LIP heuristic": ([0, 2, 4, 6], [1.0, 1.0, 0.0, 0.0])}, "push (N s, forward)",
+                           tmp_path / "push.png", "walking 100 s against the push")
   s = dict(time=np.arange(40.0), commanded=np.repeat([0.6, 0.85, 0.55, 0.75, 0.65], 8), mean_speed=np.full(40, 0.7),
            vpcom=np.full(40, 0.7))
   name = "0:0.6,8:0.85,16:0.55,24:0.75,32:0.65"
@@ -182,7 +185,7 @@ def test_every_figure_fits_its_canvas(tmp_path, figures):
                   "ẋ_d and speeds per stride (RMS from stride 3 after a change)")
   batch = jax.tree.map(lambda x: np.asarray(x)[None], rec)
   study_plot()(batch, batch, 0, f"{what}, learning off, dt 0.002 s", tmp_path / "gait.png", 1.0, 3.0)
-  assert len(figures) == 9
+  assert len(figures) == 10
   bad = [(fig.get_suptitle(), outside(fig, texts), overlapping(fig, texts)) for fig, texts in figures
          if outside(fig, texts) or overlapping(fig, texts)]
   assert all(texts for _, texts in figures) and not bad, bad

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import eval as eval_cli
-from mjxbiped import robots, walk
+from mjxbiped import robots, rollout, walk
 
 DURATION = 4.0
 
@@ -78,9 +78,42 @@ def test_scaled_gains_walk_the_light_short_corner():
   assert "gain_law" not in insts[0].record() and insts[1].record()["gain_law"] == "scaled"
 
 
+def test_a_push_is_one_impulse_on_the_body_at_its_phase():
+  """--push J: the walk is the undisturbed one until the stride after 10 touch-downs reaches half
+  its swing time; in that physics step the hip speed jumps by about J over the robot's mass (the
+  legs move with the body), and nowhere else. A slope tilts gravity; sensor noise is drawn per
+  step from its seed, the same in float32 and float64."""
+  insts = [walk.Instance(), walk.Instance(push=3.0)]
+  (env, _), dt = walk.heuristic_inputs(insts)
+  _, rec = walk.run_heuristic(insts, 5.0, record_every=1)
+  v, t = np.asarray(rec.qvel[:, :, 0]), np.asarray(rec.time[0])
+  differ = np.flatnonzero(np.abs(v[1] - v[0]) > 1e-6)
+  assert differ.size, "premise: the push changed the walk"
+  k = differ[0]
+  jump = (v[1, k] - v[1, k - 1]) - (v[0, k] - v[0, k - 1])
+  mass = float(env.geom.total_mass[0])
+  assert 0.6 * 3.0 / mass < jump < 1.4 * 3.0 / mass, (jump, 3.0 / mass)
+  state = np.asarray(rec.state[0])
+  assert state[k] in (5, 6) and 2.0 < t[k] < 5.0  # in single support, a few seconds in
+  # slope: gravity in the sagittal plane; noise: per step, per seed, engine-independent
+  g = walk.build_batch([walk.Instance(slope=10.0)])[0].model.opt.gravity[0]
+  np.testing.assert_allclose(g, [-9.81 * np.sin(np.radians(10)), 0.0, -9.81 * np.cos(np.radians(10))], rtol=1e-6)
+  p = rollout.Perturb(*(np.float32(x) for x in (0, 0, 0.5, 10)), noise=np.float32(0.01), noise_seed=np.int32(4))
+  q, qv = np.zeros(9, np.float32), np.zeros(9, np.float32)
+  a, b = rollout.noisy(p, q, qv, 7), rollout.noisy(p, q.astype(np.float64), qv.astype(np.float64), 7)
+  np.testing.assert_allclose(np.asarray(a[0]), np.asarray(b[0]), rtol=1e-6)
+  assert np.std(np.asarray(a[0])) > 0.003 and not np.allclose(a[0], rollout.noisy(p, q, qv, 8)[0])
+
+
 @pytest.mark.parametrize("argv,needle", [
     (["--robot", "atlas"], "robot"),
     (["--gain-law", "stiff"], "gain_law: unknown 'stiff'"),
+    (["--slope", "31"], "slope must lie within ±30 degrees, got 31.0"),
+    (["--push", "5", "--push-phase", "1.5"], "push_phase must lie in [0, 1]"),
+    (["--push", "nan"], "--push: nan is not finite"),
+    (["--sensor-noise", "-0.01"], "sensor_noise must be >= 0, got -0.01"),
+    (["--lateral-push", "5"], "lateral_push: 'spring_flamingo' is planar"),
+    (["--push-stride", "-1"], "push_stride must be a whole number"),
     (["--mass-scale", "1.2:0.8:3"], "mass-scale"),
     (["--length-scale", "0:1.1:3"], "length_scale"),
     (["--mass-scale", "-1"], "mass_scale"),
