@@ -60,6 +60,9 @@ def parser(suppress: bool = False):
   ap.add_argument("--coordinator", default=None, help="with --distributed: host:port of process 0")
   ap.add_argument("--num-processes", type=int, default=None, help="with --distributed: processes in the run")
   ap.add_argument("--process-id", type=int, default=None, help="with --distributed: this process's index")
+  ap.add_argument("--peer-timeout", type=int, default=100,
+                  help="with --distributed: seconds without word from a process before the others end the run "
+                       "with an error naming it")
   ap.add_argument("--implementation", default=None, help="s1 (learn foot placement), s2, s3 (learn swing time)")
   ap.add_argument("--num-seeds", type=int, default=None, help="learners per condition")
   ap.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed, first-seed + 1, ...")
@@ -272,7 +275,7 @@ def main(argv=None):
   if args.tail_devices != 0 and not args.distributed and gpu_expected():
     jax.config.update("jax_num_cpu_devices", max(os.cpu_count() or 1, args.tail_devices or 0))
   if args.distributed:
-    sharding.init_distributed(args.coordinator, args.num_processes, args.process_id)
+    sharding.init_distributed(args.coordinator, args.num_processes, args.process_id, args.peer_timeout)
   try:
     if args.resume and args.overwrite:
       raise ValueError("--resume and --overwrite exclude each other")
@@ -323,6 +326,9 @@ def main(argv=None):
                               ckpt, args.checkpoint_every, args.resume, args.devices, args.min_batch,
                               tail_devices, args.tail_per_device)
   except (checkpoint.CheckpointError, ValueError) as e:
+    if args.distributed and "Gloo" in str(e):  # a collective found a peer gone
+      sys.exit(f"train.py: error: another process of the run stopped (the coordination service names it); "
+               f"restart every process with --resume to continue from the last checkpoint: {e}")
     sys.exit(f"train.py: error: {e}")
   if args.resume:
     print(f"resumed from checkpoint step {info['first_chunk']} of {out / 'checkpoints'}")

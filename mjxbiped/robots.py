@@ -330,7 +330,8 @@ def stack_models(models: Sequence[mujoco.MjModel]) -> mjx.Model:
   unique, index = {}, []
   for m in models:
     index.append(unique.setdefault(id(m), (len(unique), m))[0])
-  puts = [jax.tree.flatten(mjx.put_model(m)) for _, m in unique.values()]
+  # On this process's device: with several processes jax.devices()[0] may be another's.
+  puts = [jax.tree.flatten(mjx.put_model(m, device=jax.local_devices()[0])) for _, m in unique.values()]
   (leaves0, treedef), index = puts[0], np.asarray(index)
   stacked = [jnp.asarray(np.stack([np.asarray(p[0][i]) for p in puts])[index]) if isinstance(x, jax.Array) else x
              for i, x in enumerate(leaves0)]

@@ -19,10 +19,12 @@ AXIS = "learners"
 
 
 def init_distributed(coordinator: str | None = None, num_processes: int | None = None,
-                     process_id: int | None = None):
+                     process_id: int | None = None, peer_timeout_s: int = 100):
   """Joins a multi-host run; arguments left None are found from the environment (SLURM,
-  Open MPI, TPU pods) as `jax.distributed.initialize` does."""
-  jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
+  Open MPI, TPU pods) as `jax.distributed.initialize` does. A process that has not been heard
+  from for `peer_timeout_s` ends the run in every other process with an error naming it."""
+  jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id,
+                             heartbeat_timeout_seconds=peer_timeout_s)
 
 
 def mesh(num_devices: int | None = None) -> Mesh:
@@ -58,6 +60,8 @@ def put(tree, m: Mesh):
       return x
     if jax.process_count() == 1:
       return jax.device_put(x, split)
+    if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):  # typed keys travel as their data
+      return jax.random.wrap_key_data(one(jax.random.key_data(x)), impl=jax.random.key_impl(x))
     host = np.asarray(jax.device_get(x))  # every process holds the same full value
     return jax.make_array_from_callback(host.shape, split, lambda idx: host[idx])
   return jax.tree.map(one, tree)
@@ -67,4 +71,7 @@ def gather(tree):
   """The whole batch as numpy on this process (all processes' shards)."""
   if jax.process_count() == 1:
     return jax.device_get(tree)
-  return multihost_utils.process_allgather(tree, tiled=True)
+  is_key = lambda x: isinstance(x, jax.Array) and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
+  got = multihost_utils.process_allgather(jax.tree.map(lambda x: jax.random.key_data(x) if is_key(x) else x, tree),
+                                          tiled=True)
+  return jax.tree.map(lambda x, g: jax.random.wrap_key_data(g, impl=jax.random.key_impl(x)) if is_key(x) else g, tree, got)
