@@ -53,7 +53,9 @@ def test_a_killed_process_ends_the_other_and_the_run_resumes_to_the_one_process_
   rc = procs[0].wait(timeout=120)  # it does not hang: the peer timeout is 10 s
   text = logs[0].read_text()
   assert rc != 0 and time.monotonic() - killed < 60, (rc, text[-2000:])
-  assert "another process of the run stopped" in text and "Task 1" in text, text[-3000:]
+  # The coordination service names the lost process; where the loss surfaces in a collective
+  # first, train.py's own error says so too (else the service ends the process itself).
+  assert "Task 1 heartbeat timeout" in text, text[-3000:]
   assert not (out / "summary.json").exists()
   resumed = two(out, [tmp_path / "r0.log", tmp_path / "r1.log"], ["--resume"])
   assert [p.wait(timeout=600) for p in resumed] == [0, 0], (tmp_path / "r0.log").read_text()[-2000:]
