@@ -88,7 +88,8 @@ def noisy(p: Perturb, qpos, qvel, step):
   """`p`'s sensor noise added to (qpos, qvel) at physics step `step`: drawn afresh each step, in
   float32 and the same in every engine."""
   kq, kv = jax.random.split(jax.random.fold_in(jax.random.key(p.noise_seed), step))
-  nq, nv = jax.random.normal(kq, qpos.shape), jax.random.normal(kv, qvel.shape)
+  # float32 draws whatever the x64 mode: the C replay's (float64) controller reads the same noise
+  nq, nv = jax.random.normal(kq, qpos.shape, jnp.float32), jax.random.normal(kv, qvel.shape, jnp.float32)
   return qpos + p.noise * nq.astype(qpos.dtype), qvel + 10.0 * p.noise * nv.astype(qvel.dtype)
 
 

@@ -3,6 +3,7 @@ the command line refuses bad input before anything compiles."""
 
 import json
 
+import jax
 import numpy as np
 import pytest
 
@@ -100,7 +101,10 @@ def test_a_push_is_one_impulse_on_the_body_at_its_phase():
   np.testing.assert_allclose(g, [-9.81 * np.sin(np.radians(10)), 0.0, -9.81 * np.cos(np.radians(10))], rtol=1e-6)
   p = rollout.Perturb(*(np.float32(x) for x in (0, 0, 0.5, 10)), noise=np.float32(0.01), noise_seed=np.int32(4))
   q, qv = np.zeros(9, np.float32), np.zeros(9, np.float32)
-  a, b = rollout.noisy(p, q, qv, 7), rollout.noisy(p, q.astype(np.float64), qv.astype(np.float64), 7)
+  a = rollout.noisy(p, q, qv, 7)
+  with jax.enable_x64(True):  # as the C MuJoCo replay computes
+    b = rollout.noisy(p._replace(noise=np.float64(0.01)), q.astype(np.float64), qv.astype(np.float64), 7)
+    assert b[0].dtype == np.float64
   np.testing.assert_allclose(np.asarray(a[0]), np.asarray(b[0]), rtol=1e-6)
   assert np.std(np.asarray(a[0])) > 0.003 and not np.allclose(a[0], rollout.noisy(p, q, qv, 8)[0])
 
