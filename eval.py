@@ -34,7 +34,8 @@ import jax
 import numpy as np
 
 from mjxbiped import kinematics3d as k3
-from mjxbiped import checkpoint, cli, plots, policies, reference, replay, results, robots, rollout, speed, stats, tracking, walk
+from mjxbiped import (checkpoint, cli, plots, policies, reference, replay, results, robots, rollout, speed, stats, terrain,
+                      tracking, walk)
 from mjxbiped import controller as ctl
 
 STICK_WINDOW = 2.0  # s: the stick diagram shows the last seconds of the walk (the steady gait)
@@ -181,7 +182,8 @@ def heuristic_c_disturbed(instances, duration, timestep):
 
 
 DISTURBANCES = dict(push="push (N s, forward)", lateral_push="lateral push (N s, toward +y)", slope="slope (degrees, uphill +)",
-                    sensor_noise="sensor noise σ (m, rad; 10 σ on rates)", push_phase="push phase (fraction of the swing time)")
+                    sensor_noise="sensor noise σ (m, rad; 10 σ on rates)", push_phase="push phase (fraction of the swing time)",
+                    ground_height="uneven ground: highest step (m)")
 
 
 def disturbance_sweeps(out, groups: dict, swept, duration):
@@ -249,7 +251,8 @@ def main_checkpoint(args):
     if given:
       raise ValueError(f"--{given[0].replace('_', '-')}: with --checkpoint the task is the run's; "
                        "only the robot (--robot, --mass-scale, --length-scale, --hip-spacing-scale, --grid), --gain-law and "
-                       "the disturbances (--slope, --push..., --sensor-noise, --noise-seed) vary")
+                       "the disturbances (--slope, --push..., --sensor-noise, --noise-seed, --ground-height, "
+                       "--ground-seed) vary")
     if args.policy is not None:
       raise ValueError("--policy: with --checkpoint the policies are the saved learners' (greedy)")
     check_common(args)
@@ -264,6 +267,8 @@ def main_checkpoint(args):
     replay.check_uncommanded(saved.cfg)
     learners = replay.parse_learners("all" if args.learners is None else args.learners, len(saved.who))
     insts = replay.instances(saved, learners, variants)  # validated: robots and scales
+    if any(i.ground_height for i in insts):
+      terrain.check_duration(args.duration, saved.cfg.impl.bounds[1])
     if len({i.dims for i in insts}) > 1:
       raise ValueError("--robot: planar and 3D robots cannot share a batch; replay them apart")
     args.plot_instance = args.plot_instance or 0
@@ -382,6 +387,8 @@ def main(argv=None):
                            "draw (use --engine mjx)")
     check_common(args)
     instances, swept = cli.instances_from_args(args)
+    if any(i.ground_height for i in instances):
+      terrain.check_duration(args.duration, rollout.S1_BOUNDS[1])
     args.plot_instance = args.plot_instance or 0
     if not 0 <= args.plot_instance < len(instances):
       raise ValueError(f"--plot-instance must lie in [0, {len(instances) - 1}], got {args.plot_instance}")

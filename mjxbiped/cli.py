@@ -38,6 +38,8 @@ SWEPT = {
     "push_stride": (int, "10", "the push's stride: the one after this many touch-downs"),
     "sensor_noise": (float, "0", "σ of Gaussian noise on every position the controller reads (m, rad); 10 σ on rates"),
     "noise_seed": (int, "0", "the sensor noise's draws (a list gives several realisations)"),
+    "ground_height": (float, "0", "uneven ground: random steps 0.2 m long up to this height in m, within [0, 0.1]"),
+    "ground_seed": (int, "0", "the uneven ground's step heights (a list gives several grounds)"),
 }
 
 

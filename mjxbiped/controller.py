@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from mjxbiped import kinematics as kin
+from mjxbiped import terrain
 from mjxbiped.robots import CONTACT_RADIUS, Gains, Geometry
 
 FOOT_X = "foot_x"  # S1: learn the swing-foot end position, swing time fixed
@@ -138,21 +139,30 @@ def transitions(gains, gs: GaitState, contact):
   return single, touchdown, gs.fresh | handed_over, jnp.where(handed_over, sw, st)
 
 
+def clearance(ground, x, z):
+  """Heights of contact points (at x, z) above the ground: z on the flat floor (`ground` None),
+  else above the uneven ground's planks of heights `ground` (`terrain.height_at`), as the feet's
+  heel and toe contact sensors report it."""
+  return z if ground is None else z - terrain.height_at(ground, x)
+
+
 def step(action: str, g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos, qvel,
-         policy: Callable[[StrideObs], jax.Array], dt: float):
+         policy: Callable[[StrideObs], jax.Array], dt: float, ground=None):
   """One control step: state machine, then torques.
 
   Args:
     action: FOOT_X or SWING_TIME (static): what the policy's parameter means.
     policy: StrideObs → swing parameter; its value is used only where a stride begins.
     dt: the physics time step (the phase clock advances by it).
+    ground: the uneven ground's plank heights (`rollout.ground`), or None: the flat floor.
   Returns:
     (gait state after this step, actuator torques (6,), Events of this step).
   """
   (right, left), (right_d, left_d) = jax.jvp(lambda q: kin.legs(g, q), (qpos,), (qvel,))
   legs, legs_d = (right, left), (right_d, left_d)
   hip_x, speed = qpos[0], qvel[0]
-  contact = [jnp.minimum(l.heel[1], l.toe[1]) <= CONTACT_RADIUS + CONTACT_TOL for l in legs]
+  contact = [jnp.min(clearance(ground, jnp.stack([l.heel[0], l.toe[0]]), jnp.stack([l.heel[1], l.toe[1]])))
+             <= CONTACT_RADIUS + CONTACT_TOL for l in legs]
   ankle_x = [l.ankle[0] for l in legs]
 
   # -- state machine ---------------------------------------------------------------------
@@ -193,11 +203,11 @@ def step(action: str, g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos
   return gs_now._replace(t=gs_now.t + dt), tau, events
 
 
-def events(g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos, qvel) -> Events:
+def events(g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos, qvel, ground=None) -> Events:
   """The Events that `step` raises at this state, before a policy is asked: a learner reads
   the stride observation here, picks its action once and hands `step` that value (XLA drops
   the torques computed here, and shares the kinematics with `step`'s)."""
-  return step(FOOT_X, g, gains, task, gs, qpos, qvel, lambda obs: jnp.float32(0.0), 0.0)[2]
+  return step(FOOT_X, g, gains, task, gs, qpos, qvel, lambda obs: jnp.float32(0.0), 0.0, ground)[2]
 
 
 def ankle_torque(g, gains, task, speed):

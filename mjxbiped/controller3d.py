@@ -158,8 +158,8 @@ def _side(leg):
 
 
 def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitState3D, qpos, qvel,
-         policy: Callable[[StrideObs3D], tuple], dt: float):
-  """One control step: state machine, then torques (12,), as `controller.step`.
+         policy: Callable[[StrideObs3D], tuple], dt: float, ground=None):
+  """One control step: state machine, then torques (12,), as `controller.step` (`ground` too).
 
   `policy`: StrideObs3D → the sagittal swing parameter, where the frontal plane's LIP formula
   (`policies.lateral_placement`) places the foot sideways, or a tuple (sagittal parameter, an
@@ -167,7 +167,8 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
   """
   legs, legs_d = jax.jvp(lambda q: k3.legs(g, q), (qpos,), (k3.qpos_rate(qpos, qvel),))
   hip, vel = qpos[:3], qvel[:3]
-  contact = [jnp.min(l.corners[:, 2]) <= CONTACT_RADIUS + ctl.CONTACT_TOL for l in legs]
+  contact = [jnp.min(ctl.clearance(ground, l.corners[:, 0], l.corners[:, 2])) <= CONTACT_RADIUS + ctl.CONTACT_TOL
+             for l in legs]
   ankle_x = [l.ankle[0] for l in legs]
 
   # -- state machine (the planar one) --------------------------------------------------
@@ -215,10 +216,10 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
   return gs_now._replace(t=gs_now.t + dt), tau, events
 
 
-def events(g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitState3D, qpos, qvel) -> ctl.Events:
+def events(g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitState3D, qpos, qvel, ground=None) -> ctl.Events:
   """The Events `step` raises at this state, before a policy is asked (`controller.events`)."""
   zero = lambda obs: (jnp.float32(0.0), jnp.float32(0.0))
-  return step(ctl.FOOT_X, g, gains, task, gs, qpos, qvel, zero, 0.0)[2]
+  return step(ctl.FOOT_X, g, gains, task, gs, qpos, qvel, zero, 0.0, ground)[2]
 
 
 def lateral_ankle_torque(g: Geometry3D, gains: Gains3D, lateral_speed):

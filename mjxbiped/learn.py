@@ -361,7 +361,8 @@ def make(cfg: Config):
     its CMAC input."""
     d = sim.data
     with jax.named_scope("controller"):
-      ev = rollout.controller_for(env.model).events(env.geom, env.gains, env.task, sim.gait, *rollout.sensed(env, d))
+      ev = rollout.controller_for(env.model).events(env.geom, env.gains, env.task, sim.gait, *rollout.sensed(env, d),
+                                                    rollout.ground(env))
     if impl.commanded:
       command = speed.advance(command, ev.stride_start, d.time, trial, evaluation)
       env = env._replace(task=speed.task_at(env.task, command.speed, cfg.command.scale_step))

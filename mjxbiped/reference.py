@@ -14,7 +14,7 @@ import numpy as np
 
 from mjxbiped import controller as ctl
 from mjxbiped import kinematics as kin
-from mjxbiped import policies, robots, rollout, speed, walk
+from mjxbiped import policies, robots, rollout, speed, terrain, walk
 
 
 _DIVERGED = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
@@ -39,6 +39,8 @@ def walk_c(inst: walk.Instance, duration: float, solver: str = "fast", timestep:
     (metrics dict as in walk.run_heuristic, wall seconds of the loop).
   """
   inst.validate()
+  if inst.perturbed:
+    raise ValueError("walk_c walks undisturbed; a disturbed instance walks through walk_batch")
   robots.check_timestep(timestep)
   if solver not in ("fast", "default"):
     raise ValueError(f"solver must be 'fast' or 'default', got {solver!r}")
@@ -135,11 +137,15 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
   ps = [robots.get_robot(*i.validate().variant) for i in insts]
   if len({p.dims for p in ps}) > 1:
     raise ValueError("robot: planar and 3D robots cannot share a batch (their models differ in layout)")
-  models = [robots.build_model(p, timestep) for p in ps]
+  uneven = any(i.ground_height for i in insts)
+  models = [robots.build_model(p, timestep, uneven) for p in ps]
   perturbed = any(i.perturbed for i in insts)
-  for m, i in zip(models, insts):  # the slope: gravity tilted in the sagittal plane, as walk.build_batch
+  ground = np.stack([terrain.profile(i.ground_height, i.ground_seed) for i in insts]) if uneven else None
+  for k, (m, i) in enumerate(zip(models, insts)):  # slope and ground as walk.build_batch's
     if i.slope:
       m.opt.gravity[:] = (-kin.G * np.sin(np.radians(i.slope)), 0.0, -kin.G * np.cos(np.radians(i.slope)))
+    if uneven:
+      m.geom_pos[terrain.geom_ids(m), 2] = terrain.box_z(ground[k])
   c = rollout.controller_for(models[0])
   datas = [mujoco.MjData(m) for m in models]
   dt, n = float(models[0].opt.timestep), len(insts)
@@ -154,7 +160,8 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
     if perturbed:
       perturb = rollout.Perturb(*(np.asarray([getattr(i, f) for i in insts], np.int32 if f in ("push_stride", "noise_seed")
                                              else np.float64)
-                                  for f in ("push", "lateral_push", "push_phase", "push_stride", "sensor_noise", "noise_seed")))
+                                  for f in ("push", "lateral_push", "push_phase", "push_stride", "sensor_noise", "noise_seed")),
+                                ground=ground)
     env = rollout.Env(model=None, geom=stack([robots.geometry(p, xp=np) for p in ps]),
                       gains=stack([i.gains() for i in insts]), task=task,
                       bounds=walk.make_bounds(ps[0].dims, bounds, n, xp=np), perturb=perturb)
@@ -168,11 +175,11 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
           q, v = rollout.noisy(env.perturb, q, v, k)
         task, pol, row = env.task, (lambda o: policy(pp, o)), None
         if cmd is not None:  # as speed.simulate: the stride's ẋ_d is fixed at its start
-          ev = c.events(env.geom, env.gains, env.task, gs, q, v)
+          ev = c.events(env.geom, env.gains, env.task, gs, q, v, rollout.ground(env))
           cmd = speed.advance(cmd, ev.stride_start, t, 1)
           task, pol = speed.task_at(env.task, cmd.speed, scale_step), (lambda o: policy(pp, o, cmd.speed))
           row = (ev.stride_start, cmd.speed, ev.vpcom_speed)
-        gs, tau, ev = c.step(action, env.geom, env.gains, task, gs, q, v, pol, dt)
+        gs, tau, ev = c.step(action, env.geom, env.gains, task, gs, q, v, pol, dt, rollout.ground(env))
         push = (0.0, 0.0) if env.perturb is None else rollout.push_force(env.perturb, gs, touchdowns, dt)
         return gs, tau, ev.touchdown, ev.step_length, c.cause(env.bounds, true_q, true_v), cmd, row, push
       return jax.vmap(one)(env, pparams, cmd, gs, qpos, qvel, t, touchdowns)

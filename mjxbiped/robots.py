@@ -22,6 +22,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from mjxbiped import terrain
+
 SCENE = pathlib.Path(__file__).resolve().parent.parent / "assets" / "scene.xml"
 
 # Choices the paper leaves open, in one place, each with its reason.
@@ -259,21 +261,31 @@ def check_timestep(timestep: float | None) -> float | None:
   return float(timestep)
 
 
-def build_model(p: Robot, timestep: float | None = None) -> mujoco.MjModel:
-  """Compiles robot `p` into the scene: planar base (slide x, slide z, hinge pitch), two legs.
-
-  `timestep`: the physics time step (s); None keeps the scene's (assets/scene.xml).
-  """
-  if p.dims == 3:
-    return robots3d.build_model(p, timestep)
+def scene_spec(name: str, timestep: float | None, ground: bool) -> mujoco.MjSpec:
+  """The scene (assets/scene.xml) as a spec named `name`, its time step `timestep` (None: the
+  scene's), with the uneven ground's planks where `ground` (`terrain.add_to`)."""
   timestep = check_timestep(timestep)
-  g = geometry(p, xp=np)
-  inertia_scale = p.mass_scale * p.length_scale**2
   spec = mujoco.MjSpec.from_file(str(SCENE))
-  spec.modelname = f"{p.name}_m{p.mass_scale:g}_l{p.length_scale:g}"
+  spec.modelname = name
   spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
   if timestep is not None:
     spec.option.timestep = timestep
+  if ground:
+    terrain.add_to(spec)
+  return spec
+
+
+def build_model(p: Robot, timestep: float | None = None, ground: bool = False) -> mujoco.MjModel:
+  """Compiles robot `p` into the scene: planar base (slide x, slide z, hinge pitch), two legs.
+
+  `timestep`: the physics time step (s); None keeps the scene's (assets/scene.xml). `ground`:
+  the scene has the uneven ground's planks (flat until their heights are set) for a floor.
+  """
+  if p.dims == 3:
+    return robots3d.build_model(p, timestep, ground)
+  g = geometry(p, xp=np)
+  inertia_scale = p.mass_scale * p.length_scale**2
+  spec = scene_spec(f"{p.name}_m{p.mass_scale:g}_l{p.length_scale:g}", timestep, ground)
 
   def set_inertial(body, mass, inertia, ipos):
     body.mass = float(mass)

@@ -155,17 +155,14 @@ def geometry(p: Robot3D, xp=jnp) -> Geometry3D:
                     step_width=f(p.gains.step_width * p.hip_spacing_scale * s))
 
 
-def build_model(p: Robot3D, timestep: float | None = None) -> mujoco.MjModel:
-  """Compiles `p` into the scene: a free joint at the body's hip centre, six hinges per leg,
-  four corner spheres per foot (M2's toe and heel force sensors, two of each per foot)."""
-  timestep = robots.check_timestep(timestep)
+def build_model(p: Robot3D, timestep: float | None = None, ground: bool = False) -> mujoco.MjModel:
+  """Compiles `p` into the scene (`robots.scene_spec`): a free joint at the body's hip centre,
+  six hinges per leg, four corner spheres per foot (M2's toe and heel force sensors, two of
+  each per foot)."""
   g = geometry(p, xp=np)
   inertia_scale = p.mass_scale * p.length_scale**2
-  spec = mujoco.MjSpec.from_file(str(robots.SCENE))
-  spec.modelname = f"{p.name}_m{p.mass_scale:g}_l{p.length_scale:g}_w{p.hip_spacing_scale:g}"
-  spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
-  if timestep is not None:
-    spec.option.timestep = timestep
+  spec = robots.scene_spec(f"{p.name}_m{p.mass_scale:g}_l{p.length_scale:g}_w{p.hip_spacing_scale:g}", timestep,
+                           ground)
 
   def set_inertial(body, mass, pitch_inertia, xz, ipos):
     body.mass = float(mass)

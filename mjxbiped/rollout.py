@@ -43,9 +43,10 @@ def cause_name(code: int) -> str:
 
 
 class Perturb(NamedTuple):
-  """Disturbances of a walk (`walk.Instance`'s slope, push and sensor noise; the slope lives in
-  the model's gravity): one horizontal push on the body, and noise on the state the controller
-  and the policy read."""
+  """Disturbances of a walk (`walk.Instance`'s slope, push, sensor noise and uneven ground; the
+  slope lives in the model's gravity, the ground's shape in its boxes): one horizontal
+  push on the body, noise on the state the controller and the policy read, and the ground
+  heights the feet's contact sensors measure against."""
 
   push: jax.Array  # impulse along +x (N s), given in one physics step ...
   lateral_push: jax.Array  # ... and along +y (a 3D robot's)
@@ -53,6 +54,7 @@ class Perturb(NamedTuple):
   push_stride: jax.Array  # ... that begins after this many touch-downs
   noise: jax.Array  # σ of Gaussian noise on every qpos entry read (m, rad); 10 σ on every qvel entry (per s)
   noise_seed: jax.Array  # the noise's draws: fold_in(key(noise_seed), physics step)
+  ground: jax.Array | None = None  # the uneven ground's plank heights (terrain.profile; its boxes in the model), or flat
 
 
 class Env(NamedTuple):
@@ -82,6 +84,11 @@ def sensed(env: Env, data):
   if env.perturb is None:
     return data.qpos, data.qvel
   return noisy(env.perturb, data.qpos, data.qvel, jnp.round(data.time / env.model.opt.timestep).astype(jnp.int32))
+
+
+def ground(env: Env):
+  """The uneven ground's heights the controller's contact test reads, or None: the flat floor."""
+  return None if env.perturb is None else env.perturb.ground
 
 
 def noisy(p: Perturb, qpos, qvel, step):
@@ -183,7 +190,7 @@ def sim_step(action: str, policy: Callable, env: Env, pparams, sim: Sim, restart
   c = controller_for(model)
   with jax.named_scope("controller"):  # named scopes label the compiled kernels (bench/step_profile.py)
     gait, tau, events = c.step(action, env.geom, env.gains, env.task, sim.gait, *sensed(env, d),
-                               lambda obs: policy(pparams, obs), dt)
+                               lambda obs: policy(pparams, obs), dt, ground(env))
   if env.perturb is not None:
     fx, fy = push_force(env.perturb, gait, sim.metrics.steps, dt)
     d = d.replace(xfrc_applied=d.xfrc_applied.at[TORSO, 0].set(fx).at[TORSO, 1].set(fy))

@@ -191,7 +191,7 @@ def simulate(action: str, policy: Callable, n_steps: int, max_strides: int, scal
     def step(carry, _):
       sim, cmd, log, n = carry
       d = sim.data
-      ev = ctl.events(env.geom, env.gains, env.task, sim.gait, d.qpos, d.qvel)
+      ev = ctl.events(env.geom, env.gains, env.task, sim.gait, d.qpos, d.qvel, rollout.ground(env))
       cmd = advance(cmd, ev.stride_start, d.time, 1)
       row = (d.time, d.qpos[0], cmd.speed, ev.vpcom_speed, sim.metrics.alive)
       j = jnp.minimum(n, max_strides - 1)

@@ -18,13 +18,13 @@ import numpy as np
 from mjxbiped import controller as ctl
 from mjxbiped import controller3d
 from mjxbiped import kinematics as kin
-from mjxbiped import policies, results, robots, rollout
+from mjxbiped import policies, results, robots, rollout, terrain
 
 SWING_TIME_RANGE = (0.20, 1.00)  # s; the paper's action set of Tables III–IV
 MAX_SLOPE = 30.0  # degrees: steeper ground than a biped's foot holds without a grip model
 # The disturbance fields of an Instance and their defaults (no disturbance); records leave them out there.
 PERTURB_DEFAULTS = dict(slope=0.0, push=0.0, lateral_push=0.0, push_phase=0.5, push_stride=10, sensor_noise=0.0,
-                        noise_seed=0)
+                        noise_seed=0, ground_height=0.0, ground_seed=0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,7 +47,8 @@ class Instance:
   # angles in the slope's frame); one push on the body, an impulse in N s forward (and, on a 3D
   # robot, sideways toward +y) at `push_phase` of the swing time into the stride after
   # `push_stride` touch-downs; Gaussian noise of σ `sensor_noise` on every position the
-  # controller reads (m, rad) and 10 σ on every rate (per s), its draws from `noise_seed`.
+  # controller reads (m, rad) and 10 σ on every rate (per s), its draws from `noise_seed`;
+  # uneven ground (`terrain`): random steps up to `ground_height` m, their heights drawn by `ground_seed`.
   slope: float = 0.0
   push: float = 0.0
   lateral_push: float = 0.0
@@ -55,6 +56,8 @@ class Instance:
   push_stride: int = 10
   sensor_noise: float = 0.0
   noise_seed: int = 0
+  ground_height: float = 0.0
+  ground_seed: int = 0
 
   def __post_init__(self):
     if self.ankle_gain is None and self.robot in robots.ROBOTS:
@@ -113,17 +116,20 @@ class Instance:
       raise ValueError(f"ankle_gain must be >= 0, got {self.ankle_gain}")
     if self.gain_law not in robots.GAIN_LAW_NAMES:
       raise ValueError(f"gain_law: unknown {self.gain_law!r}; known: {', '.join(robots.GAIN_LAW_NAMES)}")
-    for name in ("slope", "push", "lateral_push", "push_phase", "sensor_noise"):
+    for name in ("slope", "push", "lateral_push", "push_phase", "sensor_noise", "ground_height"):
       if not math.isfinite(getattr(self, name)):
         raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
     if not -MAX_SLOPE <= self.slope <= MAX_SLOPE:
       raise ValueError(f"slope must lie within ±{MAX_SLOPE:g} degrees, got {self.slope}")
     if not 0 <= self.push_phase <= 1:
       raise ValueError(f"push_phase must lie in [0, 1] (a fraction of the swing time), got {self.push_phase}")
-    if self.push_stride != int(self.push_stride) or self.push_stride < 0:
-      raise ValueError(f"push_stride must be a whole number of touch-downs >= 0, got {self.push_stride}")
     if self.sensor_noise < 0:
       raise ValueError(f"sensor_noise must be >= 0, got {self.sensor_noise}")
+    if not 0 <= self.ground_height <= terrain.MAX_HEIGHT:
+      raise ValueError(f"ground_height must lie in [0, {terrain.MAX_HEIGHT:g}] m, got {self.ground_height}")
+    for name in ("push_stride", "noise_seed", "ground_seed"):
+      if getattr(self, name) != int(getattr(self, name)) or getattr(self, name) < 0:
+        raise ValueError(f"{name} must be a whole number >= 0, got {getattr(self, name)}")
     if self.lateral_push and self.dims == 2:
       raise ValueError(f"lateral_push: {self.robot!r} is planar (no sideways motion); a 3D robot's only")
     return self
@@ -150,12 +156,13 @@ def build_batch(instances: Sequence[Instance], timestep: float | None = None,
     inst.validate()
   if len({inst.dims for inst in instances}) > 1:
     raise ValueError("robot: planar and 3D robots cannot share a batch (their models differ in layout)")
+  uneven = any(i.ground_height for i in instances)  # static: the whole batch on the height field, or none
   variants, index = {}, []
   for inst in instances:
     key = inst.variant
     if key not in variants:
       p = robots.get_robot(*key)
-      variants[key] = (len(variants), robots.build_model(p, timestep), robots.geometry(p, xp=np))
+      variants[key] = (len(variants), robots.build_model(p, timestep, uneven), robots.geometry(p, xp=np))
     index.append(variants[key][0])
   index = np.asarray(index)
   _, models, geoms = zip(*variants.values())
@@ -172,9 +179,15 @@ def build_batch(instances: Sequence[Instance], timestep: float | None = None,
     slope = np.radians(field("slope")).astype(np.float64)
     gravity = np.stack([-kin.G * np.sin(slope), np.zeros(n), -kin.G * np.cos(slope)], axis=1)
     model = model.replace(opt=model.opt.replace(gravity=jnp.asarray(gravity, jnp.float32)))
+    ground = None
+    if uneven:
+      ground = np.stack([terrain.profile(i.ground_height, i.ground_seed) for i in instances]).astype(np.float32)
+      ids = terrain.geom_ids(models[0])
+      model = model.replace(geom_pos=model.geom_pos.at[:, ids, 2].set(jnp.asarray(terrain.box_z(ground), jnp.float32)))
     perturb = rollout.Perturb(push=field("push"), lateral_push=field("lateral_push"), push_phase=field("push_phase"),
                               push_stride=field("push_stride", int).astype(np.int32),
-                              noise=field("sensor_noise"), noise_seed=field("noise_seed", int).astype(np.int32))
+                              noise=field("sensor_noise"), noise_seed=field("noise_seed", int).astype(np.int32),
+                              ground=ground)
     perturb = jax.tree.map(jnp.asarray, perturb)
   env = rollout.Env(model=model, geom=geom, gains=gains, task=jax.tree.map(jnp.asarray, task),
                     bounds=make_bounds(instances[0].dims, bounds, n), perturb=perturb)
