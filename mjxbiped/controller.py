@@ -143,7 +143,7 @@ def clearance(ground, x, z):
   """Heights of contact points (at x, z) above the ground: z on the flat floor (`ground` None),
   else above the uneven ground's planks of heights `ground` (`terrain.height_at`), as the feet's
   heel and toe contact sensors report it."""
-  return z if ground is None else z - terrain.height_at(ground, x)
+  return z if ground is None else z - terrain.height_at(ground, x, jnp)
 
 
 def step(action: str, g: Geometry, gains: Gains, task: Task, gs: GaitState, qpos, qvel,

@@ -267,6 +267,7 @@ class Preset:
   speed_step: str | None = None
   initial_q: float | None = None
   frontal: str | None = None
+  push: str | None = None
 
   def options(self) -> dict:
     """The options set, as config.json records them (a tuple as its command-line list a,b,c)."""
@@ -316,6 +317,10 @@ PRESETS = {
     # this robot at a constant 0.7 m/s (0 of 16 learners, seeds 0-15, within 100 trials).
     "s3_speed_sf": Preset("s3_speed", 64, 200, robot="spring_flamingo", step_length="0.3",
                           tile_widths=(0.25, 0.05, 1.0, 0.4), tilings=32, action_tile=9),
+    # S1 trained under a disturbance: a forward push of 4 N s (where half the S1 learners' final
+    # policies fall, results/robustness) at half the swing time into the stride after 10
+    # touch-downs of every trial; evaluated against S1's own under the same push sweep.
+    "s1_pushed": Preset("s1", 64, 100, robot="spring_flamingo", swing_time="0.3", ankle_control="on", push="4"),
     # S1 on M2 in 3D: the sagittal foot placement learned (Table II), the frontal placement by
     # the controller's LIP formula; the default layout, as for Spring Flamingo's S1.
     "s1_m2_3d": Preset("s1", 64, 100, robot="m2_3d", swing_time="0.3", ankle_control="on"),

@@ -141,11 +141,9 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
   models = [robots.build_model(p, timestep, uneven) for p in ps]
   perturbed = any(i.perturbed for i in insts)
   ground = np.stack([terrain.profile(i.ground_height, i.ground_seed) for i in insts]) if uneven else None
-  for k, (m, i) in enumerate(zip(models, insts)):  # slope and ground as walk.build_batch's
+  for m, i in zip(models, insts):  # the slope as walk.build_batch's
     if i.slope:
       m.opt.gravity[:] = (-kin.G * np.sin(np.radians(i.slope)), 0.0, -kin.G * np.cos(np.radians(i.slope)))
-    if uneven:
-      m.geom_pos[terrain.geom_ids(m), 2] = terrain.box_z(ground[k])
   c = rollout.controller_for(models[0])
   datas = [mujoco.MjData(m) for m in models]
   dt, n = float(models[0].opt.timestep), len(insts)
@@ -229,6 +227,8 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
       for i in np.flatnonzero(alive):
         datas[i].ctrl[:] = tau[i]
         datas[i].xfrc_applied[rollout.TORSO, :2] = push[i]
+        if uneven:  # the ground's boxes around the hip, as rollout.sim_step's
+          datas[i].mocap_pos[:] = terrain.window(ground[i], datas[i].qpos[0])
         mujoco.mj_step(models[i], datas[i])
         # The C engine resets a diverged simulation silently (time back to 0): a failure.
         diverged[i] = datas[i].time < (k + 0.5) * dt or datas[i].warning.number[list(_DIVERGED)].any()

@@ -106,6 +106,12 @@ EXPERIMENTS = (
     Experiment("robustness_grid", "robustness_grid", (), "beyond the paper",
                "S1 learned from scratch on every variant of a link mass × length grid (×0.7–1.3, ×0.85–1.15), "
                "both robots", "none: a map of where learning works"),
+    Experiment("robustness_grid_scaled", "robustness_grid", ("--gain-law", "scaled"), "beyond the paper",
+               "the same grid with each variant's gains and LIP coefficients carried to its mass and lengths "
+               "(docs/modelling.md)", "none: a map of where learning works"),
+    Experiment("s1_pushed", "s1_pushed", (), "beyond the paper",
+               "S1 trained under a 4 N s forward push in every trial (its robustness: results/robustness)",
+               "none: what training under a push costs"),
 )
 BY_NAME = {e.name: e for e in EXPERIMENTS}
 

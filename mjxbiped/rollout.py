@@ -15,7 +15,7 @@ import numpy as np
 from mujoco import mjx
 
 from mjxbiped import controller as ctl
-from mjxbiped import controller3d
+from mjxbiped import controller3d, terrain
 from mjxbiped.robots import Geometry, model_axes
 
 
@@ -194,6 +194,8 @@ def sim_step(action: str, policy: Callable, env: Env, pparams, sim: Sim, restart
   if env.perturb is not None:
     fx, fy = push_force(env.perturb, gait, sim.metrics.steps, dt)
     d = d.replace(xfrc_applied=d.xfrc_applied.at[TORSO, 0].set(fx).at[TORSO, 1].set(fy))
+  if ground(env) is not None:  # the ground's boxes around the hip (terrain.window)
+    d = d.replace(mocap_pos=terrain.window(ground(env), d.qpos[0], jnp))
   d = mjx.step(model, d.replace(ctrl=tau))
   with jax.named_scope("failure"):
     code = c.cause(env.bounds, d.qpos, d.qvel)

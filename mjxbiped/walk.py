@@ -180,10 +180,8 @@ def build_batch(instances: Sequence[Instance], timestep: float | None = None,
     gravity = np.stack([-kin.G * np.sin(slope), np.zeros(n), -kin.G * np.cos(slope)], axis=1)
     model = model.replace(opt=model.opt.replace(gravity=jnp.asarray(gravity, jnp.float32)))
     ground = None
-    if uneven:
+    if uneven:  # the boxes move with each walker (rollout.sim_step)
       ground = np.stack([terrain.profile(i.ground_height, i.ground_seed) for i in instances]).astype(np.float32)
-      ids = terrain.geom_ids(models[0])
-      model = model.replace(geom_pos=model.geom_pos.at[:, ids, 2].set(jnp.asarray(terrain.box_z(ground), jnp.float32)))
     perturb = rollout.Perturb(push=field("push"), lateral_push=field("lateral_push"), push_phase=field("push_phase"),
                               push_stride=field("push_stride", int).astype(np.int32),
                               noise=field("sensor_noise"), noise_seed=field("noise_seed", int).astype(np.int32),

@@ -7,7 +7,7 @@ import pytest
 
 from mjxbiped import controller as ctl
 from mjxbiped import kinematics as kin
-from mjxbiped import policies, reference, rollout, terrain, walk
+from mjxbiped import policies, reference, robots, rollout, terrain, walk
 
 DURATION = 3.0
 EVERY = 5
@@ -31,16 +31,23 @@ def walks():
 
 def test_a_ground_is_planks_of_drawn_heights():
   a, b = terrain.profile(0.02, 7), terrain.profile(0.05, 7)
-  assert a[0] == 0 and 0 <= a.min() and a.max() <= 0.02 and a.std() > 0.004
+  flat = int(round((terrain.FLAT - terrain.X0) / terrain.PLANK))
+  assert not a[:flat].any() and 0 <= a.min() and a.max() <= 0.02 and a[flat:].std() > 0.004
   np.testing.assert_allclose(b, a * 2.5)  # one shape per seed, scaled by the height
   assert not np.allclose(a, terrain.profile(0.02, 8))
   env, _ = walk.build_batch([walk.Instance(ground_height=0.02, ground_seed=7), walk.Instance(slope=1.0)])
-  assert env.perturb.ground.shape == (2, terrain.PLANKS + 1)
+  assert env.perturb.ground.shape == (2, terrain.PLANKS)
   np.testing.assert_allclose(np.asarray(env.perturb.ground[0]), a, atol=1e-7)
   assert not np.asarray(env.perturb.ground[1]).any()  # the other instance walks flat planks
-  # under x: the flat stretch, then plank k from FLAT + k·PLANK
-  x = np.asarray([0.0, terrain.FLAT - 0.01, terrain.FLAT + 0.01, terrain.FLAT + 3.5 * terrain.PLANK])
-  np.testing.assert_allclose(np.asarray(terrain.height_at(a, x)), [0, 0, a[1], a[4]])
+  m = robots.build_model(robots.get_robot("spring_flamingo", 1.0, 1.0), ground=True)
+  assert [m.body(int(b)).name for b in np.flatnonzero(m.body_mocapid >= 0)] == [f"ground_{s}" for s in range(terrain.WINDOW)]
+  # The boxes around a hip anywhere on the ground: gap-free, each top the plank height under it.
+  for hip in (0.0, 0.55, 7.31, 100.0):
+    box = terrain.window(a, hip)
+    order = np.argsort(box[:, 0])
+    np.testing.assert_allclose(np.diff(box[order, 0]), terrain.PLANK)
+    assert box[:, 0].min() - terrain.PLANK / 2 <= hip - 0.6 + 1e-9 and box[:, 0].max() + terrain.PLANK / 2 >= hip + 0.8 - 1e-9
+    np.testing.assert_allclose(box[:, 2] + terrain.THICKNESS / 2, terrain.height_at(a, box[:, 0]))
 
 
 def test_flat_planks_are_the_floor(walks):
