@@ -252,8 +252,9 @@ def grid_plots(out, records, swept, cfg):
   tables = {robot: results.on_grid([r for r in records if r["robot"] == robot], dict(mass_scale=ms, length_scale=ls),
                                    cell) for robot in swept["robot"]}
   medians = [row["median"] for table in tables.values() for row in table]  # one colour scale for every robot
+  laws = sorted({r.get("gain_law", "nominal") for r in records})
   for robot, table in tables.items():
-    what = f"{robot}, {cfg.implementation}, {table[0]['n']} seeds per cell"
+    what = f"{robot}, {cfg.implementation}, {'/'.join(laws)} gains, {table[0]['n']} seeds per cell"
     plots.grid_heatmap(table, "median", ms, ls, out / f"grid_trials_to_target_{robot}.png",
                        f"median trials to 100 s (not reached: {cfg.max_trials + 1})", what, fmt="{:g}",
                        vmin=min(medians), vmax=max(medians), counts=True)
