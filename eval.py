@@ -183,7 +183,7 @@ def heuristic_c_disturbed(instances, duration, timestep):
 
 DISTURBANCES = dict(push="push (N s, forward)", lateral_push="lateral push (N s, toward +y)", slope="slope (degrees, uphill +)",
                     sensor_noise="sensor noise σ (m, rad; 10 σ on rates)", push_phase="push phase (fraction of the swing time)",
-                    ground_height="uneven ground: highest step (m)")
+                    ground_height="highest step of uneven ground (m)")
 
 
 def disturbance_sweeps(out, groups: dict, swept, duration):
