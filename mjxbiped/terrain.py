@@ -10,10 +10,13 @@ hip height and plans the swing over the flat floor it was designed for.
 
 Boxes, not a height field: C MuJoCo's height-field contacts with the 1 cm foot spheres tilt
 their normals by up to 8° on a flat field, enough to topple M2 within 2 s there, while sphere–
-box contacts are exact in both engines. Only `WINDOW` boxes exist, around the hip, each a mocap
+box contacts are exact in both engines. Only `WINDOW` planks exist, around the hip, each a mocap
 body: before each physics step each takes the plank its slot holds now (`window`), so a box
 leaves the ground behind the walker and reappears ahead (MJX tests every sphere against every
-box: a whole row of 750 made a step 12× dearer).
+box: a whole row of 750 made a step 12× dearer). Where the ground is flat, one long box (the
+floor box) stands in for the planks, since a foot resting across the joint of two boxes at one
+height touches both, the one's edge with a tilted normal: the flat stretch is the floor box,
+and on a flat ground (h = 0) the floor box follows the hip, so a walk there is one on the floor.
 """
 
 from __future__ import annotations
@@ -29,8 +32,10 @@ HALF_WIDTH = 1.0  # m: the planks' half-width (a 3D robot's sideways drift stays
 THICKNESS = 0.1  # m: each plank's depth below its top
 MAX_HEIGHT = 0.1  # m: the highest step asked for (twice the swing foot's lift)
 PLANKS = int(round(LENGTH / PLANK))
-WINDOW = 8  # boxes: the hip's plank, 3 behind and 4 ahead (0.6 m behind, 0.8 m ahead at least: beyond a foot's reach)
+WINDOW = 8  # planks: the hip's, 3 behind and 4 ahead (0.6 m behind, 0.8 m ahead at least: beyond a foot's reach)
 BEHIND = 3
+FLOOR_HALF = (FLAT - X0) / 2  # m: the floor box's half-length, the flat stretch's
+AWAY = -10.0  # m: the height of a box out of play
 
 
 def profile(height: float, seed: int) -> np.ndarray:
@@ -50,14 +55,19 @@ def height_at(heights, x, xp=np):
 
 
 def window(heights, hip_x, xp=np):
-  """The boxes' centres (WINDOW, 3) around the hip at x `hip_x`: slot s holds the plank j ≡ s
-  (mod WINDOW) among the WINDOW planks from BEHIND behind the hip's (flat before the ground's
-  start), so a slot moves only when its plank falls out of the window."""
+  """The boxes' centres (WINDOW + 1, 3) around the hip at x `hip_x`: slot s < WINDOW holds the
+  plank j ≡ s (mod WINDOW) among the WINDOW planks from BEHIND behind the hip's, so a slot
+  moves only when its plank falls out of the window; planks over the flat stretch are out of
+  play (AWAY). The last is the floor box: over the flat stretch, or under the hip where the
+  whole ground is flat (then every plank is out of play)."""
   first = plank_of(hip_x, xp) - BEHIND
   j = first + (xp.arange(WINDOW) - first) % WINDOW
-  z = xp.where(j >= 0, heights[xp.clip(j, 0, PLANKS - 1)], 0.0) - THICKNESS / 2
+  flat = ~xp.any(heights != 0)
+  top = heights[xp.clip(j, 0, PLANKS - 1)]
+  z = xp.where((X0 + (j + 1) * PLANK <= FLAT + 1e-9) | flat, AWAY, top - THICKNESS / 2)
   x = X0 + (j + 0.5) * PLANK
-  return xp.stack([x, xp.zeros_like(x), z], axis=-1)
+  floor_x = xp.where(flat, hip_x, X0 + FLOOR_HALF)
+  return xp.stack([xp.append(x, floor_x), xp.zeros(WINDOW + 1), xp.append(z, -THICKNESS / 2)], axis=-1)
 
 
 
@@ -71,13 +81,14 @@ def check_duration(duration: float, v_high: float):
 
 
 def add_to(spec: mujoco.MjSpec):
-  """Adds the ground's boxes, mocap bodies 0 to WINDOW - 1 (at the start's window of flat
-  planks), to a scene spec, and takes the floor plane out of collision so that no foot
-  touches both."""
+  """Adds the ground's boxes, mocap bodies 0 to WINDOW (`window`'s order, placed as for a flat
+  ground at the start), to a scene spec, and takes the floor plane out of collision so that no
+  foot touches both."""
   floor = spec.geom("floor")
   floor.conaffinity = 0
   floor.pos = [0, 0, -THICKNESS]  # drawn below the planks
   for s, pos in enumerate(window(np.zeros(PLANKS), 0.0)):
+    half = PLANK / 2 if s < WINDOW else FLOOR_HALF
     box = spec.worldbody.add_body(name=f"ground_{s}", mocap=True, pos=pos.tolist())
-    box.add_geom(name=f"ground_{s}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[PLANK / 2, HALF_WIDTH, THICKNESS / 2],
+    box.add_geom(name=f"ground_{s}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, HALF_WIDTH, THICKNESS / 2],
                  contype=0, conaffinity=1, rgba=[0.35, 0.4, 0.45, 1] if s % 2 else [0.3, 0.35, 0.4, 1])

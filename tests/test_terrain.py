@@ -22,7 +22,7 @@ def c_walk(insts):
 
 @pytest.fixture(scope="module")
 def walks():
-  # flat planks (a batch with steps puts every instance on planks), and steps up to 2 cm
+  # a flat ground (a batch with steps puts every instance on the boxes), and steps up to 2 cm
   insts = [walk.Instance(ground_height=0.0, push=1e-9), walk.Instance(ground_height=HEIGHT, ground_seed=3)]
   mjx = walk.run_heuristic(insts, DURATION, record_every=EVERY)
   plane = c_walk([walk.Instance(push=1e-9)])  # C MuJoCo on the floor plane
@@ -38,28 +38,34 @@ def test_a_ground_is_planks_of_drawn_heights():
   env, _ = walk.build_batch([walk.Instance(ground_height=0.02, ground_seed=7), walk.Instance(slope=1.0)])
   assert env.perturb.ground.shape == (2, terrain.PLANKS)
   np.testing.assert_allclose(np.asarray(env.perturb.ground[0]), a, atol=1e-7)
-  assert not np.asarray(env.perturb.ground[1]).any()  # the other instance walks flat planks
+  assert not np.asarray(env.perturb.ground[1]).any()  # the other instance walks a flat ground
   m = robots.build_model(robots.get_robot("spring_flamingo", 1.0, 1.0), ground=True)
-  assert [m.body(int(b)).name for b in np.flatnonzero(m.body_mocapid >= 0)] == [f"ground_{s}" for s in range(terrain.WINDOW)]
-  # The boxes around a hip anywhere on the ground: gap-free, each top the plank height under it.
-  for hip in (0.0, 0.55, 7.31, 100.0):
-    box = terrain.window(a, hip)
-    order = np.argsort(box[:, 0])
-    np.testing.assert_allclose(np.diff(box[order, 0]), terrain.PLANK)
-    assert box[:, 0].min() - terrain.PLANK / 2 <= hip - 0.6 + 1e-9 and box[:, 0].max() + terrain.PLANK / 2 >= hip + 0.8 - 1e-9
-    np.testing.assert_allclose(box[:, 2] + terrain.THICKNESS / 2, terrain.height_at(a, box[:, 0]))
+  assert [m.body(int(b)).name for b in np.flatnonzero(m.body_mocapid >= 0)] == [f"ground_{s}" for s in range(terrain.WINDOW + 1)]
+  # The boxes around a hip anywhere on the ground: the planks in play and the floor box cover
+  # 0.6 m behind to 0.8 m ahead of it without a gap, each top the ground's height there.
+  for heights in (a, np.zeros_like(a)):
+    for hip in (0.0, 0.55, 0.93, 7.31, 100.0):
+      box = terrain.window(heights, hip)
+      half = np.r_[np.full(terrain.WINDOW, terrain.PLANK / 2), terrain.FLOOR_HALF]
+      play = box[:, 2] > terrain.AWAY / 2
+      spans = sorted(span for span in zip(box[play, 0] - half[play], box[play, 0] + half[play], box[play, 2])
+                     if span[1] > hip - 1 and span[0] < hip + 1)  # the floor box stays at the start
+      assert spans[0][0] <= hip - 0.6 + 1e-9 and spans[-1][1] >= hip + 0.8 - 1e-9, (hip, spans)
+      for (_, b, _), (c, _, _) in zip(spans, spans[1:]):
+        assert abs(b - c) < 1e-9, (hip, spans)  # abutting, no overlap
+      mid = np.asarray([(lo + hi) / 2 for lo, hi, _ in spans])
+      np.testing.assert_allclose([z + terrain.THICKNESS / 2 for *_, z in spans], terrain.height_at(heights, mid))
+      if not heights.any():
+        assert play.sum() == 1  # a flat ground is the floor box alone, under the hip
 
 
-def test_flat_planks_are_the_floor(walks):
-  """On flat planks each engine walks as on the floor plane: C MuJoCo to round-off until a foot
-  first rests across a joint of two planks (two contacts where the floor has one; 2.7 s here),
-  within a millimetre after; MJX within the engines' difference on the floor (float32 against
-  float64 from one start: 6.1 mm on the hip over this first second, both on the floor and on
-  flat planks)."""
+def test_a_flat_ground_is_the_floor(walks):
+  """A flat ground (h = 0) walks as the floor plane: C MuJoCo to round-off over the whole walk,
+  MJX within the engines' difference on the floor (float32 against float64 from one start:
+  6.1 mm on the hip over this first second, on the floor as on the floor box)."""
   _, (_, m), (_, c, _, _), (_, plane, _, _) = walks
-  t = np.asarray(c.time[0])
-  assert np.abs(c.qpos[0] - plane.qpos[0])[t < 2.5].max() < 1e-9
-  assert np.abs(c.qpos[0] - plane.qpos[0])[:, :2].max() < 1e-3
+  assert c.qpos.shape[1:] == plane.qpos.shape[1:]  # both walk all 3 s
+  assert np.abs(c.qpos[0] - plane.qpos[0]).max() < 1e-9
   k = int(1.0 / (0.002 * EVERY))  # the first second, on the flat stretch for both instances
   assert np.abs(np.asarray(m.qpos[0, :k], np.float64) - c.qpos[0, :k])[:, :2].max() < 8e-3
 
