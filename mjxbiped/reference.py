@@ -137,10 +137,9 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
   ps = [robots.get_robot(*i.validate().variant) for i in insts]
   if len({p.dims for p in ps}) > 1:
     raise ValueError("robot: planar and 3D robots cannot share a batch (their models differ in layout)")
-  uneven = any(i.ground_height for i in insts)
-  models = [robots.build_model(p, timestep, uneven) for p in ps]
+  ground = terrain.of(insts)
+  models = [robots.build_model(p, timestep, ground is not None) for p in ps]
   perturbed = any(i.perturbed for i in insts)
-  ground = np.stack([terrain.profile(i.ground_height, i.ground_seed) for i in insts]) if uneven else None
   for m, i in zip(models, insts):  # the slope as walk.build_batch's
     if i.slope:
       m.opt.gravity[:] = (-kin.G * np.sin(np.radians(i.slope)), 0.0, -kin.G * np.cos(np.radians(i.slope)))
@@ -227,8 +226,8 @@ def walk_batch(action: str, policy, pparams, insts, bounds, duration: float, rec
       for i in np.flatnonzero(alive):
         datas[i].ctrl[:] = tau[i]
         datas[i].xfrc_applied[rollout.TORSO, :2] = push[i]
-        if uneven:  # the ground's boxes around the hip, as rollout.sim_step's
-          datas[i].mocap_pos[:] = terrain.window(ground[i], datas[i].qpos[0])
+        if ground is not None:  # the ground's boxes around the hip, as rollout.sim_step's
+          datas[i].mocap_pos[:] = terrain.window(ground.heights[i], ground.flat[i], datas[i].qpos[0])
         mujoco.mj_step(models[i], datas[i])
         # The C engine resets a diverged simulation silently (time back to 0): a failure.
         diverged[i] = datas[i].time < (k + 0.5) * dt or datas[i].warning.number[list(_DIVERGED)].any()

@@ -54,7 +54,7 @@ class Perturb(NamedTuple):
   push_stride: jax.Array  # ... that begins after this many touch-downs
   noise: jax.Array  # σ of Gaussian noise on every qpos entry read (m, rad); 10 σ on every qvel entry (per s)
   noise_seed: jax.Array  # the noise's draws: fold_in(key(noise_seed), physics step)
-  ground: jax.Array | None = None  # the uneven ground's plank heights (terrain.profile; its boxes in the model), or flat
+  ground: terrain.Ground | None = None  # the uneven ground (its boxes in the model), or the floor plane
 
 
 class Env(NamedTuple):
@@ -88,7 +88,7 @@ def sensed(env: Env, data):
 
 def ground(env: Env):
   """The uneven ground's heights the controller's contact test reads, or None: the flat floor."""
-  return None if env.perturb is None else env.perturb.ground
+  return None if env.perturb is None or env.perturb.ground is None else env.perturb.ground.heights
 
 
 def noisy(p: Perturb, qpos, qvel, step):
@@ -195,7 +195,7 @@ def sim_step(action: str, policy: Callable, env: Env, pparams, sim: Sim, restart
     fx, fy = push_force(env.perturb, gait, sim.metrics.steps, dt)
     d = d.replace(xfrc_applied=d.xfrc_applied.at[TORSO, 0].set(fx).at[TORSO, 1].set(fy))
   if ground(env) is not None:  # the ground's boxes around the hip (terrain.window)
-    d = d.replace(mocap_pos=terrain.window(ground(env), d.qpos[0], jnp))
+    d = d.replace(mocap_pos=terrain.window(*env.perturb.ground, d.qpos[0], jnp))
   d = mjx.step(model, d.replace(ctrl=tau))
   with jax.named_scope("failure"):
     code = c.cause(env.bounds, d.qpos, d.qvel)

@@ -21,6 +21,8 @@ and on a flat ground (h = 0) the floor box follows the hip, so a walk there is o
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import mujoco
 import numpy as np
 
@@ -45,6 +47,22 @@ def profile(height: float, seed: int) -> np.ndarray:
   return z
 
 
+class Ground(NamedTuple):
+  """Walkers' grounds, batched: their plank heights (`profile`) and whether each is flat (h = 0:
+  the floor box alone, `window`), known when the batch is built rather than found each step."""
+
+  heights: np.ndarray  # (n, PLANKS) m
+  flat: np.ndarray  # (n,) bool
+
+
+def of(instances, dtype=np.float64) -> Ground | None:
+  """The grounds of `walk.Instance`s, or None where every one walks the floor plane."""
+  if not any(i.ground_height for i in instances):
+    return None
+  heights = np.stack([profile(i.ground_height, i.ground_seed) for i in instances]).astype(dtype)
+  return Ground(heights, np.asarray([not i.ground_height for i in instances]))
+
+
 def plank_of(x, xp=np):
   return xp.floor((x - X0) / PLANK).astype(xp.int32)
 
@@ -54,22 +72,20 @@ def height_at(heights, x, xp=np):
   return heights[xp.clip(plank_of(x, xp), 0, PLANKS - 1)]
 
 
-def window(heights, hip_x, xp=np):
-  """The boxes' centres (WINDOW + 1, 3) around the hip at x `hip_x`: slot s < WINDOW holds the
-  plank j ≡ s (mod WINDOW) among the WINDOW planks from BEHIND behind the hip's, so a slot
-  moves only when its plank falls out of the window; planks over the flat stretch are out of
-  play (AWAY). The last is the floor box: over the flat stretch, or under the hip where the
-  whole ground is flat (then every plank is out of play)."""
+def window(heights, flat, hip_x, xp=np):
+  """The boxes' centres (WINDOW + 1, 3) around the hip at x `hip_x` on one ground (`Ground`'s
+  `heights` and `flat`): slot s < WINDOW holds the plank j ≡ s (mod WINDOW) among the WINDOW
+  planks from BEHIND behind the hip's, so a slot moves only when its plank falls out of the
+  window; planks over the flat stretch are out of play (AWAY). The last is the floor box: over
+  the flat stretch, or under the hip where the whole ground is flat (then every plank is out of
+  play)."""
   first = plank_of(hip_x, xp) - BEHIND
   j = first + (xp.arange(WINDOW) - first) % WINDOW
-  flat = ~xp.any(heights != 0)
   top = heights[xp.clip(j, 0, PLANKS - 1)]
   z = xp.where((X0 + (j + 1) * PLANK <= FLAT + 1e-9) | flat, AWAY, top - THICKNESS / 2)
   x = X0 + (j + 0.5) * PLANK
   floor_x = xp.where(flat, hip_x, X0 + FLOOR_HALF)
   return xp.stack([xp.append(x, floor_x), xp.zeros(WINDOW + 1), xp.append(z, -THICKNESS / 2)], axis=-1)
-
-
 
 
 def check_duration(duration: float, v_high: float):
@@ -87,7 +103,7 @@ def add_to(spec: mujoco.MjSpec):
   floor = spec.geom("floor")
   floor.conaffinity = 0
   floor.pos = [0, 0, -THICKNESS]  # drawn below the planks
-  for s, pos in enumerate(window(np.zeros(PLANKS), 0.0)):
+  for s, pos in enumerate(window(np.zeros(PLANKS), True, 0.0)):
     half = PLANK / 2 if s < WINDOW else FLOOR_HALF
     box = spec.worldbody.add_body(name=f"ground_{s}", mocap=True, pos=pos.tolist())
     box.add_geom(name=f"ground_{s}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, HALF_WIDTH, THICKNESS / 2],

@@ -156,7 +156,7 @@ def build_batch(instances: Sequence[Instance], timestep: float | None = None,
     inst.validate()
   if len({inst.dims for inst in instances}) > 1:
     raise ValueError("robot: planar and 3D robots cannot share a batch (their models differ in layout)")
-  uneven = any(i.ground_height for i in instances)  # static: the whole batch on the height field, or none
+  uneven = any(i.ground_height for i in instances)  # static: the whole batch on the planks, or none
   variants, index = {}, []
   for inst in instances:
     key = inst.variant
@@ -179,13 +179,10 @@ def build_batch(instances: Sequence[Instance], timestep: float | None = None,
     slope = np.radians(field("slope")).astype(np.float64)
     gravity = np.stack([-kin.G * np.sin(slope), np.zeros(n), -kin.G * np.cos(slope)], axis=1)
     model = model.replace(opt=model.opt.replace(gravity=jnp.asarray(gravity, jnp.float32)))
-    ground = None
-    if uneven:  # the boxes move with each walker (rollout.sim_step)
-      ground = np.stack([terrain.profile(i.ground_height, i.ground_seed) for i in instances]).astype(np.float32)
     perturb = rollout.Perturb(push=field("push"), lateral_push=field("lateral_push"), push_phase=field("push_phase"),
                               push_stride=field("push_stride", int).astype(np.int32),
                               noise=field("sensor_noise"), noise_seed=field("noise_seed", int).astype(np.int32),
-                              ground=ground)
+                              ground=terrain.of(instances, np.float32))  # its boxes move with each walker
     perturb = jax.tree.map(jnp.asarray, perturb)
   env = rollout.Env(model=model, geom=geom, gains=gains, task=jax.tree.map(jnp.asarray, task),
                     bounds=make_bounds(instances[0].dims, bounds, n), perturb=perturb)

@@ -36,16 +36,17 @@ def test_a_ground_is_planks_of_drawn_heights():
   np.testing.assert_allclose(b, a * 2.5)  # one shape per seed, scaled by the height
   assert not np.allclose(a, terrain.profile(0.02, 8))
   env, _ = walk.build_batch([walk.Instance(ground_height=0.02, ground_seed=7), walk.Instance(slope=1.0)])
-  assert env.perturb.ground.shape == (2, terrain.PLANKS)
-  np.testing.assert_allclose(np.asarray(env.perturb.ground[0]), a, atol=1e-7)
-  assert not np.asarray(env.perturb.ground[1]).any()  # the other instance walks a flat ground
+  heights, flat = map(np.asarray, env.perturb.ground)
+  assert heights.shape == (2, terrain.PLANKS) and flat.tolist() == [False, True]
+  np.testing.assert_allclose(heights[0], a, atol=1e-7)
+  assert not heights[1].any()  # the other instance walks a flat ground
   m = robots.build_model(robots.get_robot("spring_flamingo", 1.0, 1.0), ground=True)
   assert [m.body(int(b)).name for b in np.flatnonzero(m.body_mocapid >= 0)] == [f"ground_{s}" for s in range(terrain.WINDOW + 1)]
   # The boxes around a hip anywhere on the ground: the planks in play and the floor box cover
   # 0.6 m behind to 0.8 m ahead of it without a gap, each top the ground's height there.
   for heights in (a, np.zeros_like(a)):
     for hip in (0.0, 0.55, 0.93, 7.31, 100.0):
-      box = terrain.window(heights, hip)
+      box = terrain.window(heights, not heights.any(), hip)
       half = np.r_[np.full(terrain.WINDOW, terrain.PLANK / 2), terrain.FLOOR_HALF]
       play = box[:, 2] > terrain.AWAY / 2
       spans = sorted(span for span in zip(box[play, 0] - half[play], box[play, 0] + half[play], box[play, 2])
