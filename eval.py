@@ -115,8 +115,9 @@ def plot_walk(one, inst, out, param_label, what, k):
   t0, t1 = max(0.0, end - STICK_WINDOW), end
   stick = cli.window(one, t0, t1)
   span = f"{t0:.1f}–{t1:.1f} s, before the fall" if n_alive < len(ts) else f"{t0:.0f}–{t1:.0f} s"
+  ground = terrain.profile(inst.ground_height, inst.ground_seed) if inst.ground_height else None
   written = [plots.stick_diagram(g, stick.qpos, stick.time, out / PLOTS[0], alive=stick.alive,
-                                 title=f"{inst.robot}, {what}, {span}")]
+                                 title=f"{inst.robot}, {what}, {span}", ground=ground)]
   end = float(ts[-1])
   for name, (a, b) in ((PLOTS[1], (0.0, SERIES_WINDOW)), (PLOTS[2], (0.0, end))):
     written.append(plots.time_series(cli.window(one, a, b), out / name, desired_speed=inst.desired_speed,
@@ -128,7 +129,9 @@ def plot_walk(one, inst, out, param_label, what, k):
 def write_video(one, inst, path, seconds):
   from mjxbiped import video  # GL is touched only when a video is asked for
   try:
-    model = robots.build_model(robots.get_robot(*inst.variant))
+    ground = terrain.of([inst])  # the walk's planks around the hip in every frame
+    ground = None if ground is None else jax.tree.map(lambda a: a[0], ground)
+    model = robots.build_model(robots.get_robot(*inst.variant), ground=ground is not None)
     dt = float(one.time[1] - one.time[0])
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -136,9 +139,9 @@ def write_video(one, inst, path, seconds):
     qpos = np.asarray(cli.window(one, 0.0, seconds).qpos)
     if path.suffix.lower() == ".gif":  # a README's size: at most GIF_FPS frames a second
       every = max(1, int(np.ceil(1.0 / (GIF_FPS * dt))))
-      video.render_gif(model, qpos[::every], path, fps=1.0 / (every * dt))
+      video.render_gif(model, qpos[::every], path, fps=1.0 / (every * dt), ground=ground)
     else:
-      video.render_video(model, qpos, path, fps=1.0 / dt)
+      video.render_video(model, qpos, path, fps=1.0 / dt, ground=ground)
     print(f"video in {path}")
   except video.VideoUnavailable as e:
     print(f"eval.py: no video: {e}")

@@ -22,6 +22,7 @@ from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLoca
 
 from mjxbiped import kinematics as kin
 from mjxbiped import kinematics3d as k3
+from mjxbiped import terrain
 from mjxbiped.robots import CONTACT_RADIUS, Geometry
 
 LEG_INDEX = {"right": 0, "left": 1}
@@ -93,8 +94,9 @@ def _sticks(g: Geometry, q, leg: int):
 
 
 def stick_diagram(geometry_np: Geometry, qpos_series, time_series, path, every=0.1, leg="left",
-                  alive=None, title="Stick diagram of the gait (one leg shown)"):
-  """Fig. 9: body and one leg every `every` s (samples while `alive`, if given) over the ground line."""
+                  alive=None, title="Stick diagram of the gait (one leg shown)", ground=None):
+  """Fig. 9: body and one leg every `every` s (samples while `alive`, if given) over the ground
+  line: the floor, or the uneven ground's planks of heights `ground` (`terrain.profile`)."""
   if leg not in LEG_INDEX:
     raise ValueError(f"leg must be one of {', '.join(LEG_INDEX)}, got {leg!r}")
   t = np.asarray(time_series, np.float64)
@@ -114,7 +116,11 @@ def stick_diagram(geometry_np: Geometry, qpos_series, time_series, path, every=0
   width = float(np.clip(3.0 * (x1 - x0), 6.0, 24.0))
   fig = _figure(width, width * (z1 + 0.05) / (x1 - x0) + 0.8)
   ax = fig.add_subplot()
-  ax.axhline(0.0, color="0.3", lw=1.5)
+  if ground is None:
+    ax.axhline(0.0, color="0.3", lw=1.5)
+  else:  # the plank tops, edges vertical
+    edges = terrain.X0 + terrain.PLANK * np.arange(terrain.plank_of(x0), terrain.plank_of(x1) + 2)
+    ax.stairs(terrain.height_at(np.asarray(ground), edges[:-1]), edges, color="0.3", lw=1.5)
   for p in pts:
     ax.plot(p[:2, 0], p[:2, 1], color="0.55", lw=1.2)  # body
     ax.plot(p[1:, 0], p[1:, 1], color="C0", lw=0.9)  # leg and foot

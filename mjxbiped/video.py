@@ -24,6 +24,8 @@ import mujoco
 import numpy as np
 from mujoco.rendering.classic import gl_context
 
+from mjxbiped import terrain
+
 BACKENDS = ("egl", "osmesa")
 
 
@@ -82,11 +84,12 @@ def _renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer
                            f"set MUJOCO_GL={name} before Python starts") from None
 
 
-def frames(model: mujoco.MjModel, qpos: np.ndarray, width=640, height=480, distance=3.0):
+def frames(model: mujoco.MjModel, qpos: np.ndarray, width=640, height=480, distance=3.0, ground=None):
   """Yields a (height, width, 3) uint8 image per row of the (T, nq) `qpos`: for a planar robot a
   side view (from -y, x to the right), for a 3D one (a free joint) an oblique view from ahead on
   its right; the look-at point follows the hip in x (and y in 3D) at a fixed height, so hip
-  bobbing shows."""
+  bobbing shows. `ground`: one walker's uneven ground (`terrain.Ground`'s heights and flat), its
+  boxes placed around the hip in each frame as in the walk (a model built with the ground)."""
   qpos = np.asarray(qpos, np.float64)
   free = model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
   distance = distance * 0.8 if free else distance  # the oblique view looks along the walk: nearer
@@ -99,6 +102,8 @@ def frames(model: mujoco.MjModel, qpos: np.ndarray, width=640, height=480, dista
   with _renderer(model, width, height) as renderer:
     for q in qpos:
       data.qpos[:] = q
+      if ground is not None:
+        data.mocap_pos[:] = terrain.window(*ground, q[0])
       mujoco.mj_forward(model, data)
       cam.lookat[0] = q[0]
       if free:
@@ -120,12 +125,12 @@ def _check(model, qpos, path, fps, width, height):
 
 
 def render_gif(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, width=400, height=300,
-               distance=3.0) -> pathlib.Path:
+               distance=3.0, ground=None) -> pathlib.Path:
   """Writes the (T, nq) `qpos` series as a looping GIF at `fps` (Pillow, matplotlib's own
-  dependency): small enough to show in a README. Never overwrites `path`."""
+  dependency): small enough to show in a README (`ground` as `frames`'). Never overwrites `path`."""
   from PIL import Image
   path, qpos = _check(model, qpos, path, fps, width, height)
-  images = [Image.fromarray(f).quantize(colors=32) for f in frames(model, qpos, width, height, distance)]
+  images = [Image.fromarray(f).quantize(colors=32) for f in frames(model, qpos, width, height, distance, ground)]
   path.parent.mkdir(parents=True, exist_ok=True)
   with tempfile.TemporaryDirectory(prefix=".video.", dir=path.parent) as tmpdir:
     tmp = os.path.join(tmpdir, path.name)
@@ -135,13 +140,14 @@ def render_gif(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, width=
 
 
 def render_video(model: mujoco.MjModel, qpos: np.ndarray, path, fps: float, width=640, height=480,
-                 distance=3.0) -> pathlib.Path:
-  """Writes the (T, nq) `qpos` series as an H.264 MP4 at `fps`; never overwrites `path`."""
+                 distance=3.0, ground=None) -> pathlib.Path:
+  """Writes the (T, nq) `qpos` series as an H.264 MP4 at `fps` (`ground` as `frames`'); never
+  overwrites `path`."""
   path, qpos = _check(model, qpos, path, fps, width, height)
   if _ffmpeg() is None:
     raise VideoUnavailable("no MP4 encoder: imageio-ffmpeg found no ffmpeg binary; install ffmpeg "
                            "(e.g. apt-get install ffmpeg) or set IMAGEIO_FFMPEG_EXE to one")
-  images = frames(model, qpos, width, height, distance)
+  images = frames(model, qpos, width, height, distance, ground)
   first = next(images)  # GL fails here, before any file is made
   path.parent.mkdir(parents=True, exist_ok=True)
   with tempfile.TemporaryDirectory(prefix=".video.", dir=path.parent) as tmpdir, contextlib.closing(images):

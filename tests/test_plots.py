@@ -10,7 +10,7 @@ import pytest
 from matplotlib.text import Text
 
 from mjxbiped import controller as ctl
-from mjxbiped import plots, robots, tracking
+from mjxbiped import plots, robots, terrain, tracking
 from mjxbiped.rollout import Record
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -38,10 +38,13 @@ def is_png(path):
   return len(data) > 1000 and data.startswith(PNG)
 
 
-@pytest.mark.parametrize("fail_at", [None, 40])
-def test_plots_write_png(tmp_path, fail_at):
+@pytest.mark.parametrize("fail_at, ground", [(None, None), (40, None), (None, 0.05)])
+def test_plots_write_png(tmp_path, fail_at, ground):
   g, rec = synthetic_record(fail_at=fail_at)
-  stick = plots.stick_diagram(g, rec.qpos, rec.time, tmp_path / "stick.png", alive=rec.alive)
+  if ground:  # over the uneven ground's steps, beyond its flat first metre
+    rec = rec._replace(qpos=rec.qpos + np.r_[2.0, np.zeros(8)])
+    ground = terrain.profile(ground, 1)
+  stick = plots.stick_diagram(g, rec.qpos, rec.time, tmp_path / "stick.png", alive=rec.alive, ground=ground)
   series = plots.time_series(rec, tmp_path / "sub" / "series.png", 0.7, float(g.hip_height))
   assert is_png(stick) and is_png(series)
 

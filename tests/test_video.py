@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mjxbiped import controller as ctl
-from mjxbiped import robots, video
+from mjxbiped import robots, terrain, video
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +39,20 @@ def test_frames_track_the_hip(scene):
   centre = f[:, :, 78:82].astype(int)
   grey = (np.ptp(centre, axis=-1) < 12) & (centre.mean(-1) > 90)
   assert grey.sum(axis=(1, 2)).min() > 10
+
+
+def test_frames_draw_the_uneven_ground(scene):
+  """On a model with the ground's boxes, each frame places them around the hip: a pose 3 m
+  along looks different over 5 cm steps than over a flat ground, and the same at the start
+  (the flat first metre)."""
+  if video.gl_available() is None:
+    pytest.skip("no OpenGL backend here")
+  p, qpos = robots.get_robot("spring_flamingo", 1.0, 1.0), scene[1][[0, 0]]
+  qpos[1, 0] = 3.0
+  model = robots.build_model(p, ground=True)
+  steps, flat = (terrain.profile(0.05, 1), False), (np.zeros(terrain.PLANKS), True)
+  a, b = (np.stack(list(video.frames(model, qpos, width=160, height=120, ground=g))).astype(int) for g in (steps, flat))
+  assert np.abs(a[0] - b[0]).mean() < 0.01 and np.abs(a[1] - b[1]).mean() > 0.5
 
 
 def test_render_video_writes_mp4(scene, tmp_path):
