@@ -118,9 +118,9 @@ def stick_diagram(geometry_np: Geometry, qpos_series, time_series, path, every=0
   ax = fig.add_subplot()
   if ground is None:
     ax.axhline(0.0, color="0.3", lw=1.5)
-  else:  # the plank tops, edges vertical
-    edges = terrain.X0 + terrain.PLANK * np.arange(terrain.plank_of(x0), terrain.plank_of(x1) + 2)
-    ax.stairs(terrain.height_at(np.asarray(ground), edges[:-1]), edges, color="0.3", lw=1.5)
+  else:  # the plank tops, edges vertical, sampled every mm
+    xs = np.arange(x0, x1, 1e-3)
+    ax.plot(xs, terrain.height_at(np.asarray(ground), xs), color="0.3", lw=1.5, drawstyle="steps-post")
   for p in pts:
     ax.plot(p[:2, 0], p[:2, 1], color="0.55", lw=1.2)  # body
     ax.plot(p[1:, 0], p[1:, 1], color="C0", lw=0.9)  # leg and foot

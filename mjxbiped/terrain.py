@@ -17,6 +17,12 @@ box: a whole row of 750 made a step 12× dearer). Where the ground is flat, one 
 floor box) stands in for the planks, since a foot resting across the joint of two boxes at one
 height touches both, the one's edge with a tilted normal: the flat stretch is the floor box,
 and on a flat ground (h = 0) the floor box follows the hip, so a walk there is one on the floor.
+
+Each box reaches `OVERLAP` into its neighbours, so a step's riser is the higher plank's end,
+OVERLAP past the nominal edge, and the ground's height at x is the highest box over it. Were
+the boxes to abut, a foot sphere sunk by an impact beside a riser (M2's toe sinks 11 mm there)
+would be nearer its plank's end, under the riser, than its top: both boxes would push it
+sideways and friction would hold it in the joint through the swing.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ PLANKS = int(round(LENGTH / PLANK))
 WINDOW = 8  # planks: the hip's, 3 behind and 4 ahead (0.6 m behind, 0.8 m ahead at least: beyond a foot's reach)
 BEHIND = 3
 FLOOR_HALF = (FLAT - X0) / 2  # m: the floor box's half-length, the flat stretch's
+OVERLAP = 0.02  # m: each box reaches this far into its neighbours (twice a foot sphere's radius)
 AWAY = -10.0  # m: the height of a box out of play
 
 
@@ -68,8 +75,10 @@ def plank_of(x, xp=np):
 
 
 def height_at(heights, x, xp=np):
-  """The ground height under x: the top of the plank below it (`profile`'s heights)."""
-  return heights[xp.clip(plank_of(x, xp), 0, PLANKS - 1)]
+  """The ground height under x (`profile`'s heights): the highest top of the boxes over x, each
+  plank's box reaching OVERLAP into its neighbours."""
+  top = lambda at: heights[xp.clip(plank_of(at, xp), 0, PLANKS - 1)]
+  return xp.maximum(top(x), xp.maximum(top(x - OVERLAP), top(x + OVERLAP)))
 
 
 def window(heights, flat, hip_x, xp=np):
@@ -104,7 +113,7 @@ def add_to(spec: mujoco.MjSpec):
   floor.conaffinity = 0
   floor.pos = [0, 0, -THICKNESS]  # drawn below the planks
   for s, pos in enumerate(window(np.zeros(PLANKS), True, 0.0)):
-    half = PLANK / 2 if s < WINDOW else FLOOR_HALF
+    half = (PLANK / 2 if s < WINDOW else FLOOR_HALF) + OVERLAP
     box = spec.worldbody.add_body(name=f"ground_{s}", mocap=True, pos=pos.tolist())
     box.add_geom(name=f"ground_{s}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, HALF_WIDTH, THICKNESS / 2],
                  contype=0, conaffinity=1, rgba=[0.35, 0.4, 0.45, 1] if s % 2 else [0.3, 0.35, 0.4, 1])

@@ -47,17 +47,42 @@ def test_a_ground_is_planks_of_drawn_heights():
   for heights in (a, np.zeros_like(a)):
     for hip in (0.0, 0.55, 0.93, 7.31, 100.0):
       box = terrain.window(heights, not heights.any(), hip)
-      half = np.r_[np.full(terrain.WINDOW, terrain.PLANK / 2), terrain.FLOOR_HALF]
+      half = np.r_[np.full(terrain.WINDOW, terrain.PLANK / 2), terrain.FLOOR_HALF] + terrain.OVERLAP
       play = box[:, 2] > terrain.AWAY / 2
       spans = sorted(span for span in zip(box[play, 0] - half[play], box[play, 0] + half[play], box[play, 2])
                      if span[1] > hip - 1 and span[0] < hip + 1)  # the floor box stays at the start
       assert spans[0][0] <= hip - 0.6 + 1e-9 and spans[-1][1] >= hip + 0.8 - 1e-9, (hip, spans)
       for (_, b, _), (c, _, _) in zip(spans, spans[1:]):
-        assert abs(b - c) < 1e-9, (hip, spans)  # abutting, no overlap
+        assert abs(b - c - 2 * terrain.OVERLAP) < 1e-9, (hip, spans)  # each reaching into the next
       mid = np.asarray([(lo + hi) / 2 for lo, hi, _ in spans])
       np.testing.assert_allclose([z + terrain.THICKNESS / 2 for *_, z in spans], terrain.height_at(heights, mid))
       if not heights.any():
         assert play.sum() == 1  # a flat ground is the floor box alone, under the hip
+
+
+def test_a_sphere_pressed_beside_a_step_is_pushed_up():
+  """A foot sphere sunk into a plank beside the riser of a higher one, its centre 4 mm below the
+  top and 3 mm from the riser (an impact sinks M2's toe sphere 11 mm there): the lower plank's
+  contact pushes it up. Were the boxes to abut, the lower box's nearest face would be its end
+  under the riser, and both boxes would push sideways, pinching the sphere in the joint (M2's
+  toe, held there by friction through its swing, pulled the robot past V_u on 5 mm steps)."""
+  spec = robots.scene_spec("step", None, ground=True)
+  ball = spec.worldbody.add_body(name="ball", mass=0.1, inertia=[1e-5] * 3)
+  ball.add_freejoint()
+  ball.add_geom(type=robots.mujoco.mjtGeom.mjGEOM_SPHERE, size=[robots.CONTACT_RADIUS, 0, 0])
+  m = spec.compile()
+  d = robots.mujoco.MjData(m)
+  heights = np.zeros(terrain.PLANKS)
+  j = int(round((terrain.FLAT - terrain.X0) / terrain.PLANK)) + 2  # a plank in play
+  heights[j + 1] = 0.005
+  riser = terrain.X0 + (j + 1) * terrain.PLANK
+  d.mocap_pos[:] = terrain.window(heights, False, riser)
+  d.qpos[:3] = riser - 0.003, 0.0, -0.004
+  robots.mujoco.mj_forward(m, d)
+  lower = m.body("ground_%d" % (j % terrain.WINDOW)).id
+  normals = [d.contact[i].frame[:3] for i in range(d.ncon) if lower in (m.geom_bodyid[d.contact[i].geom1],
+                                                                         m.geom_bodyid[d.contact[i].geom2])]
+  assert len(normals) == 1 and abs(normals[0][2]) > 0.99, normals
 
 
 def test_a_flat_ground_is_the_floor(walks):
@@ -72,18 +97,20 @@ def test_a_flat_ground_is_the_floor(walks):
 
 
 def test_feet_land_on_the_planks_in_both_engines(walks):
-  """On steps up to 2 cm the stance foot stands on its plank's top in both engines, which
-  begin to differ only once the steps start (the walks are chaotic there, as on the floor)."""
+  """On steps up to 2 cm the feet's heel and toe spheres rest on plank tops in both engines,
+  which begin to differ only once the steps start (the walks are chaotic there, as on the floor)."""
   insts, (recs, m), (met, c, _, _), _ = walks
   heights = terrain.profile(HEIGHT, 3)
   geom = walk.build_batch(insts[1:])[0].geom
   for name, rec in (("mjx", m), ("c", c)):
     q = np.asarray(rec.qpos[1], np.float64)
     legs = jax.vmap(lambda qq: kin.legs(jax.tree.map(lambda g: g[0], geom), qq))(q)
-    ankle_x = np.stack([np.asarray(legs[0].ankle[:, 0]), np.asarray(legs[1].ankle[:, 0])])
-    sole = np.stack([np.minimum(np.asarray(l.heel[:, 1]), np.asarray(l.toe[:, 1])) for l in legs])
-    under = np.asarray(terrain.height_at(heights, ankle_x))
-    on_plank = (ankle_x > terrain.FLAT + 0.05) & (np.abs(sole - under - 0.01) < 2e-3)
-    assert on_plank.any(axis=1).all(), name  # each foot has stood on a plank
-    assert np.unique(np.round(under[on_plank], 5)).size >= 3, name  # on planks of several heights
+    tops = []
+    for leg in legs:
+      x, z = (np.stack([np.asarray(leg.heel[:, i]), np.asarray(leg.toe[:, i])]) for i in (0, 1))
+      under = np.asarray(terrain.height_at(heights, x))
+      resting = (x > terrain.FLAT + 0.05) & (np.abs(z - under - robots.CONTACT_RADIUS) < 2e-3)
+      assert resting.any(), name  # each foot has stood on a plank
+      tops.append(under[resting])
+    assert np.unique(np.round(np.concatenate(tops), 5)).size >= 3, name  # on planks of several heights
   assert recs[1]["steps"] >= 4 and met["steps"][1] >= 4
