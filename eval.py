@@ -115,9 +115,10 @@ def plot_walk(one, inst, out, param_label, what, k):
   t0, t1 = max(0.0, end - STICK_WINDOW), end
   stick = cli.window(one, t0, t1)
   span = f"{t0:.1f}–{t1:.1f} s, before the fall" if n_alive < len(ts) else f"{t0:.0f}–{t1:.0f} s"
-  ground = terrain.profile(inst.ground_height, inst.ground_seed) if inst.ground_height else None
+  ground = terrain.of_one(inst)
   written = [plots.stick_diagram(g, stick.qpos, stick.time, out / PLOTS[0], alive=stick.alive,
-                                 title=f"{inst.robot}, {what}, {span}", ground=ground)]
+                                 title=f"{inst.robot}, {what}, {span}",
+                                 ground=None if ground is None else ground.heights)]
   end = float(ts[-1])
   for name, (a, b) in ((PLOTS[1], (0.0, SERIES_WINDOW)), (PLOTS[2], (0.0, end))):
     written.append(plots.time_series(cli.window(one, a, b), out / name, desired_speed=inst.desired_speed,
@@ -129,8 +130,7 @@ def plot_walk(one, inst, out, param_label, what, k):
 def write_video(one, inst, path, seconds):
   from mjxbiped import video  # GL is touched only when a video is asked for
   try:
-    ground = terrain.of([inst])  # the walk's planks around the hip in every frame
-    ground = None if ground is None else jax.tree.map(lambda a: a[0], ground)
+    ground = terrain.of_one(inst)  # the walk's planks around the hip in every frame
     model = robots.build_model(robots.get_robot(*inst.variant), ground=ground is not None)
     dt = float(one.time[1] - one.time[0])
     path = pathlib.Path(path)

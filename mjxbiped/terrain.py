@@ -70,6 +70,12 @@ def of(instances, dtype=np.float64) -> Ground | None:
   return Ground(heights, np.asarray([not i.ground_height for i in instances]))
 
 
+def of_one(instance) -> Ground | None:
+  """One walk's ground (`Ground`'s fields unbatched), or None on the floor plane."""
+  g = of([instance])
+  return None if g is None else Ground(g.heights[0], g.flat[0])
+
+
 def plank_of(x, xp=np):
   return xp.floor((x - X0) / PLANK).astype(xp.int32)
 
