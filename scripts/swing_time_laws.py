@@ -1,0 +1,93 @@
+"""Can a swing-time law walk a robot at all? Linear laws in S2's setting (step length fixed).
+
+Each law is T_s = clip(a + b (ẋ⁺ − ẋ_d) + c x_ha⁺ + d (l_step⁺ − L), lo, hi) on S2's stride
+state, one walker each, all in one batch, from the standing start under S2's failure bounds
+(a 3D robot's frontal bounds beside them, `--frontal-bounds` to widen them). `--around a,b,c,d`
+perturbs one law instead of drawing laws at random. The JSON records how many walked the whole
+duration, their failure causes and the best ten laws.
+
+  python scripts/swing_time_laws.py --robot m2,m2_3d --laws 256 --duration 20 --out runs/laws.json
+  python scripts/swing_time_laws.py --robot m2,m2_3d --laws 128 --around 0.27,-0.43,1.69,1.43 --out runs/around.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import pathlib
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxbiped import checkpoint, controller3d, learn, rollout, walk
+from mjxbiped import controller as ctl
+
+RANDOM = ((0.2, 0.6), (-1.5, 1.5), (-3.0, 3.0), (-2.0, 2.0))  # ranges of a, b, c, d
+AROUND_SIGMA = (0.03, 0.3, 0.5, 0.5)
+
+
+def laws(n: int, around):
+  if around is None:
+    rng = np.random.default_rng(0)
+    return np.stack([rng.uniform(lo, hi, n) for lo, hi in RANDOM], 1)
+  rng = np.random.default_rng(1)
+  return np.concatenate([[around], around + rng.normal(0, 1, (n - 1, 4)) * AROUND_SIGMA])
+
+
+def walk_laws(robot: str, p: np.ndarray, step_length: float, duration: float, clip):
+  impl = learn.IMPLEMENTATIONS["s2"]
+  inst = [walk.Instance(robot=robot, step_length=step_length) for _ in p]
+  env, dt = walk.build_batch(inst, bounds=impl.bounds)
+  v_d = inst[0].desired_speed
+
+  def law(q, o):
+    t = q[0] + q[1] * (o.speed - v_d) + q[2] * o.x_ha + q[3] * (o.step - step_length)
+    return jnp.clip(t, *clip)
+  sim, _ = rollout.simulate(ctl.SWING_TIME, law, int(round(duration / dt)))(env, jnp.asarray(p, jnp.float32))
+  m = rollout.summarize(jax.device_get(sim.metrics), dt)
+  w = m["walked_s"]
+  best = np.argsort(-w, kind="stable")[:10]
+  return dict(walked_whole=int((w >= duration - 1e-6).sum()), walked_5s=int((w >= 5).sum()), longest_s=float(w.max()),
+              first_law_walked_s=float(w[0]), causes=dict(collections.Counter(map(str, m["cause"]))),
+              best=[dict(law=[round(float(v), 4) for v in p[k]], walked_s=float(w[k]), steps=int(m["steps"][k]),
+                         mean_speed_mps=float(m["mean_speed_mps"][k]), cause=str(m["cause"][k])) for k in best])
+
+
+def main(argv=None):
+  ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  ap.add_argument("--robot", default="m2,m2_3d")
+  ap.add_argument("--laws", type=int, default=256)
+  ap.add_argument("--around", default=None, metavar="A,B,C,D")
+  ap.add_argument("--step-length", type=float, default=0.3)
+  ap.add_argument("--duration", type=float, default=20.0)
+  ap.add_argument("--clip", default="0.2,1.0", metavar="LO,HI", help="the swing times a law may give (s)")
+  ap.add_argument("--frontal-bounds", default=None, metavar="ROLL,LATERAL_SPEED",
+                  help=f"a 3D robot's frontal failure bounds (default {controller3d.FRONTAL_BOUNDS})")
+  ap.add_argument("--out", required=True)
+  args = ap.parse_args(argv)
+  out = pathlib.Path(args.out)
+  if out.exists():
+    raise SystemExit(f"--out {out} exists; nothing is overwritten")
+  around = None if args.around is None else np.asarray([float(v) for v in args.around.split(",")])
+  if around is not None and around.shape != (4,):
+    raise SystemExit("--around: four numbers a,b,c,d")
+  clip = tuple(float(v) for v in args.clip.split(","))
+  if args.frontal_bounds:  # read by walk.make_bounds when the batch is built
+    controller3d.FRONTAL_BOUNDS = tuple(float(v) for v in args.frontal_bounds.split(","))
+  p = laws(args.laws, around)
+  res = {r: walk_laws(r, p, args.step_length, args.duration, clip) for r in args.robot.split(",")}
+  for r, v in res.items():
+    print(f"{r:16s} walk {args.duration:g} s: {v['walked_whole']}/{len(p)}; 5 s: {v['walked_5s']}; longest "
+          f"{v['longest_s']:.1f} s; first law {v['first_law_walked_s']:.1f} s; {v['causes']}")
+  out.parent.mkdir(parents=True, exist_ok=True)
+  out.write_text(json.dumps(dict(command="python scripts/swing_time_laws.py " + " ".join(sys.argv[1:] if argv is None else argv),
+                                 versions=checkpoint.versions(), device=str(jax.devices()[0]), laws=len(p),
+                                 around=args.around, clip=clip, frontal_bounds=controller3d.FRONTAL_BOUNDS,
+                                 results=res), indent=1))
+
+
+if __name__ == "__main__":
+  main()
