@@ -1,8 +1,9 @@
 """Can a swing-time law walk a robot at all? Linear laws in S2's setting (step length fixed).
 
 Each law is T_s = clip(a + b (ẋ⁺ − ẋ_d) + c x_ha⁺ + d (l_step⁺ − L), lo, hi) on S2's stride
-state, one walker each, all in one batch, from the standing start under S2's failure bounds
-(a 3D robot's frontal bounds beside them, `--frontal-bounds` to widen them). `--around a,b,c,d`
+state (`--lateral`: + e ẏ⁺ + f y_ha⁺, a 3D robot's frontal stride state too), one walker
+each, all in one batch, from the standing start under S2's failure bounds (a 3D robot's
+frontal bounds beside them, `--frontal-bounds` to widen them). `--around a,b,c,d`
 perturbs one law instead of drawing laws at random. The JSON records how many walked the whole
 duration, their failure causes and the best ten laws.
 
@@ -26,13 +27,15 @@ from mjxbiped import checkpoint, controller3d, learn, rollout, walk
 from mjxbiped import controller as ctl
 
 RANDOM = ((0.2, 0.6), (-1.5, 1.5), (-3.0, 3.0), (-2.0, 2.0))  # ranges of a, b, c, d
+LATERAL = ((-1.0, 1.0), (-3.0, 3.0))  # of e, f with --lateral
 AROUND_SIGMA = (0.03, 0.3, 0.5, 0.5)
 
 
-def laws(n: int, around):
+def laws(n: int, around, lateral: bool):
   if around is None:
     rng = np.random.default_rng(0)
-    return np.stack([rng.uniform(lo, hi, n) for lo, hi in RANDOM], 1)
+    p = np.stack([rng.uniform(lo, hi, n) for lo, hi in RANDOM], 1)
+    return np.concatenate([p, np.stack([rng.uniform(lo, hi, n) for lo, hi in LATERAL], 1)], 1) if lateral else p
   rng = np.random.default_rng(1)
   return np.concatenate([[around], around + rng.normal(0, 1, (n - 1, 4)) * AROUND_SIGMA])
 
@@ -45,6 +48,8 @@ def walk_laws(robot: str, p: np.ndarray, step_length: float, duration: float, cl
 
   def law(q, o):
     t = q[0] + q[1] * (o.speed - v_d) + q[2] * o.x_ha + q[3] * (o.step - step_length)
+    if len(q) == 6:  # the frontal stride state too (a 3D robot's)
+      t = t + q[4] * o.lateral_speed + q[5] * o.lateral_offset
     return jnp.clip(t, *clip)
   sim, _ = rollout.simulate(ctl.SWING_TIME, law, int(round(duration / dt)))(env, jnp.asarray(p, jnp.float32))
   m = rollout.summarize(jax.device_get(sim.metrics), dt)
@@ -66,6 +71,8 @@ def main(argv=None):
   ap.add_argument("--clip", default="0.2,1.0", metavar="LO,HI", help="the swing times a law may give (s)")
   ap.add_argument("--frontal-bounds", default=None, metavar="ROLL,LATERAL_SPEED",
                   help=f"a 3D robot's frontal failure bounds (default {controller3d.FRONTAL_BOUNDS})")
+  ap.add_argument("--lateral", action="store_true",
+                  help="random laws with e ẏ⁺ + f (hip − stance ankle along y) added (3D robots only)")
   ap.add_argument("--out", required=True)
   args = ap.parse_args(argv)
   out = pathlib.Path(args.out)
@@ -77,7 +84,9 @@ def main(argv=None):
   clip = tuple(float(v) for v in args.clip.split(","))
   if args.frontal_bounds:  # read by walk.make_bounds when the batch is built
     controller3d.FRONTAL_BOUNDS = tuple(float(v) for v in args.frontal_bounds.split(","))
-  p = laws(args.laws, around)
+  if args.lateral and (around is not None or any(walk.Instance(robot=r).dims == 2 for r in args.robot.split(","))):
+    raise SystemExit("--lateral: random laws on 3D robots only")
+  p = laws(args.laws, around, args.lateral)
   res = {r: walk_laws(r, p, args.step_length, args.duration, clip) for r in args.robot.split(",")}
   for r, v in res.items():
     print(f"{r:16s} walk {args.duration:g} s: {v['walked_whole']}/{len(p)}; 5 s: {v['walked_5s']}; longest "
