@@ -71,16 +71,19 @@ def gait_line(tally: dict) -> str:
 
 def frozen_cost(records: Sequence[dict], limit: int) -> dict:
   """Under the frozen target: trials to a walking snapshot (`describe`), the extra trials over
-  the paper's count, how many stopped stalled or at the trial limit, and what it cost in
-  simulated time per learner beside the part the paper's target would have cost."""
+  the paper's count, how many stopped stalled, at the trial limit or still learning (a run
+  stopped by its wall-time limit), and what it cost in simulated time per learner beside the
+  part the paper's target would have cost."""
   ttf = [r["trials_to_frozen"] for r in records]
+  open_ = [r for r in records if r["trials_to_frozen"] is None and not r["stalled"]]
   extra = [r["trials_to_frozen"] - r["trials_to_target"] for r in records if r["trials_to_frozen"] is not None]
   sim, paper = (np.asarray([r[k] for r in records], np.float64) for k in ("sim_s", "sim_s_to_target"))
   return dict(**describe(ttf, limit, within=90),
               extra_trials_median=float(np.median(extra)) if extra else None,
               extra_trials_mean=float(np.mean(extra)) if extra else None,
               stalled=sum(r["stalled"] for r in records),
-              trial_limit=sum(r["trials_to_frozen"] is None and not r["stalled"] for r in records),
+              trial_limit=sum(r["trials_run"] >= r["max_trials"] for r in open_),
+              still_learning=sum(r["trials_run"] < r["max_trials"] for r in open_),
               evaluation_rounds_median=float(np.median([r["evaluation_rounds"] for r in records])),
               sim_s_median=float(np.median(sim)), sim_s_max=float(sim.max()),
               paper_sim_s_median=float(np.median(paper)), paper_sim_s_max=float(paper.max()),
@@ -92,7 +95,9 @@ def frozen_line(f: dict) -> str:
   extra = "" if f["extra_trials_mean"] is None else (
       f"; {f['extra_trials_mean']:.2g} trials over the paper's count on average (median {f['extra_trials_median']:g})")
   return (f"frozen target: {f['success']:.0%} done, median {f['median']:g}  p90 {f['p90']:g} trials{extra}; "
-          f"stalled {f['stalled']}, at the trial limit {f['trial_limit']}; simulated per learner median "
+          f"stalled {f['stalled']}, at the trial limit {f['trial_limit']}"
+          + (f", still learning at the stop {f['still_learning']}" if f.get("still_learning") else "")
+          + "; simulated per learner median "
           f"{f['sim_s_median']:.0f} s, longest {f['sim_s_max']:.0f} s against {f['paper_sim_s_max']:.0f} s to the "
           f"paper's target ({f['sim_ratio']:.2g}×); evaluation rounds median {f['evaluation_rounds_median']:g}")
 
