@@ -96,7 +96,7 @@ def frozen_line(f: dict) -> str:
       f"; {f['extra_trials_mean']:.2g} trials over the paper's count on average (median {f['extra_trials_median']:g})")
   return (f"frozen target: {f['success']:.0%} done, median {f['median']:g}  p90 {f['p90']:g} trials{extra}; "
           f"stalled {f['stalled']}, at the trial limit {f['trial_limit']}"
-          + (f", still learning at the stop {f['still_learning']}" if f.get("still_learning") else "")
+          + (f", still learning at the stop {f['still_learning']}" if f["still_learning"] else "")
           + "; simulated per learner median "
           f"{f['sim_s_median']:.0f} s, longest {f['sim_s_max']:.0f} s against {f['paper_sim_s_max']:.0f} s to the "
           f"paper's target ({f['sim_ratio']:.2g}×); evaluation rounds median {f['evaluation_rounds_median']:g}")
