@@ -294,8 +294,8 @@ def main_checkpoint(args):
   if "mass_scale" in swept and "length_scale" in swept:
     grid_maps(out, records, swept, args.duration, f"learner(s), {saved.cfg.implementation}")
   if any(len(swept.get(n, ())) > 1 for n in DISTURBANCES):  # the learners beside the LIP heuristic, same disturbances
-    # The robot's own task (T_s 0.3 s, the LIP placement) on each variant and disturbance, once.
-    plain = [walk.Instance(**{n: getattr(i, n) for n in VARIANT}) for i in insts]
+    # The robot's own task (T_s 0.3 s, the LIP placement, the run's frontal plan) on each variant and disturbance, once.
+    plain = [walk.Instance(**{n: getattr(i, n) for n in (*VARIANT, "frontal_plan")}) for i in insts]
     plain = list({tuple(sorted(p.record().items())): p for p in plain}.values())
     print(f"the LIP heuristic under the same disturbances: {len(plain)} walk(s) ...", flush=True)
     heur = (walk.run_heuristic(plain, args.duration, record_every=0, timestep=args.timestep)[0] if args.engine == "mjx"

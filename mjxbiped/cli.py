@@ -28,6 +28,9 @@ SWEPT = {
     "ankle_control": (sweep.on_off, "on", "on: stance-ankle speed control (eq. 4-6); off: limp ankle"),
     "ankle_gain": (float, None, "B_a of eq. 4, stance-ankle torque per m/s of speed error (N s)"),
     "hip_spacing_scale": (float, "1.0", "factor on a 3D robot's hip spacing and step width (m2_3d only)"),
+    "frontal_plan": (str, "stride", "a 3D robot's lateral foot placement (m2_3d only): stride (planned at stride "
+                                    "start by the LIP prediction) or capture (re-aimed every control step at the "
+                                    "capture point, the stance ankle roll moving the CoP toward the DCM)"),
     "gain_law": (str, "nominal", "the controller's gains: nominal (the robot's on every variant) or scaled "
                                  "(carried to each variant's mass and lengths, docs/modelling.md)"),
     # Disturbances (walk.Instance): a sweep over one gives the fraction walking against its magnitude.

@@ -10,7 +10,13 @@ Jacobian) and the swing leg (its foot's target):
 * frontal: body roll by a virtual rotational spring-damper, held by the stance hip roll;
   lateral balance by the swing foot's lateral end position (the frontal swing parameter: the
   LIP formula of `policies.lateral_placement`, or that plus a policy's correction); the stance ankle roll as a
-  local lateral control within the foot's width, as eq. 4–6 across the foot;
+  local lateral control within the foot's width, as eq. 4–6 across the foot. Two plans
+  (`Gains3D.capture_plan`): the stride plan fixes the end position at stride start from the
+  LIP's predicted touch-down state; the capture plan re-aims it every control step at the
+  instantaneous capture point y + ẏ/ω plus a margin (the extrapolated centre of mass rule of
+  Hof et al.), while the stance ankle roll moves the centre of pressure toward the DCM. A swing
+  time chosen each stride (S2, S3) needs the second: the stride plan's prediction drifts over a
+  long single support, and its margin assumes the next stride as long as this one;
 * transverse: body yaw by a virtual rotational spring-damper, held by the stance hip yaw; the
   swing hip yaw keeps the swing foot pointing forward.
 
@@ -83,7 +89,7 @@ class GaitState3D(NamedTuple):
   vpcom_speed: jax.Array
   swing_y0: jax.Array  # swing ankle − hip centre along y at stride start, outward
   swing_vy0: jax.Array  # its rate then
-  y_end: jax.Array  # the lateral end position, outward from the hip centre
+  y_end: jax.Array  # the lateral end position, outward from the hip centre (capture plan: its margin outside the capture point)
 
 
 def init_gait() -> GaitState3D:
@@ -192,9 +198,10 @@ def step(action: str, g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitSta
   if isinstance(param, tuple):  # static: the policy corrects the frontal formula's placement too
     param, correction = param
   lateral = policies.lateral_placement(policies.lateral_params(g, gains, t_swing), obs) + correction
-  # The lateral target keeps the feet MIN_FOOT_GAP apart (they do not collide in the model).
-  closest = out * (stance_leg.ankle[1] - hip[1]) + 2 * g.half_width + MIN_FOOT_GAP
-  lateral = jnp.maximum(jnp.clip(lateral, *LATERAL_RANGE), closest)
+  # The capture plan keeps only its margin here (b of the task's swing time: the next stride's is
+  # not known yet) and aims the foot in `_torques`.
+  margin = policies.lateral_params(g, gains, task.swing_time).offset + correction
+  lateral = jnp.where(gains.capture_plan > 0, margin, _reachable(g, lateral, out, stance_leg.ankle[1] - hip[1]))
   ref_x, ref_v = (hip[0], vel[0]) if hip_rel else (0.0, 0.0)
   x_end = param if hip_rel else stance_leg.ankle[0] + task.step_length
 
@@ -222,11 +229,23 @@ def events(g: Geometry3D, gains: Gains3D, task: ctl.Task, gs: GaitState3D, qpos,
   return step(ctl.FOOT_X, g, gains, task, gs, qpos, qvel, zero, 0.0, ground)[2]
 
 
-def lateral_ankle_torque(g: Geometry3D, gains: Gains3D, lateral_speed):
-  """The stance ankle roll's local lateral control: −B ẏ, bounded so the foot does not roll over
-  its side edges (eq. 5–6 with the half width for both lever arms)."""
+def _reachable(g: Geometry3D, lateral, out, stance_y):
+  """A lateral end position (outward from the hip centre) within LATERAL_RANGE that keeps the feet
+  MIN_FOOT_GAP apart (they do not collide in the model); `stance_y`: stance ankle − hip centre
+  along y, `out` the swing side's sign."""
+  closest = out * stance_y + 2 * g.half_width + MIN_FOOT_GAP
+  return jnp.maximum(jnp.clip(lateral, *LATERAL_RANGE), closest)
+
+
+def lateral_ankle_torque(g: Geometry3D, gains: Gains3D, lateral_speed, dcm_offset, single):
+  """The stance ankle roll's local lateral control, bounded so the foot does not roll over its
+  side edges (eq. 5–6 with the half width for both lever arms): −B ẏ; under the capture plan, in
+  single support, the centre of pressure moved toward the DCM by k_dcm of its offset from the
+  ankle (`dcm_offset`, m), which slows the sideways fall over a long single support."""
   bound = gains.k_side * g.total_mass * kin.G * g.half_width
-  return jnp.clip(-gains.b_ankle_roll * lateral_speed, -bound, bound)
+  tau = -gains.b_ankle_roll * lateral_speed
+  tau = jnp.where((gains.capture_plan > 0) & single, tau - gains.k_dcm * g.total_mass * kin.G * dcm_offset, tau)
+  return jnp.clip(tau, -bound, bound)
 
 
 def _foot_angles(foot, foot_d):
@@ -255,7 +274,7 @@ def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
   m_roll = -gains.k_roll * roll - gains.b_roll * omega[0]
   m_yaw = -gains.k_yaw * yaw - gains.b_yaw * omega[2]
   tau_pitch = ctl.ankle_torque(g, gains, task, vel[0])
-  tau_roll = lateral_ankle_torque(g, gains, vel[1])
+  omega_lip = jnp.sqrt(kin.G / g.hip_height)
 
   def stance(i):
     leg, leg_d, ql = legs[i], legs_d[i], q_legs[i]
@@ -265,18 +284,22 @@ def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
     a = j[:2, 4:].T
     det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
     a = jnp.where(jnp.abs(det) < 1e-6, jnp.eye(2) * 1e-3 + a, a)
+    tau_roll = lateral_ankle_torque(g, gains, vel[1], hip[1] - leg.ankle[1] + vel[1] / omega_lip, ~gs.handover)
     fxy = jnp.linalg.solve(a, jnp.stack([tau_pitch, tau_roll]) - j[:, 4:].T @ rest)
     tau = j.T @ (rest + jnp.concatenate([fxy, jnp.zeros(4)])) + k3.stance_gravity(g, _side(i), leg.foot, ql)
     return tau, jnp.zeros(6).at[4:].set(_foot_flat(gains, leg, leg_d))
 
   # Swing: the planar trajectory along x and z; along y a cubic from the foot's actual lateral
-  # position and rate to the lateral end position, both relative to the hip centre.
+  # position and rate to the lateral end position, both relative to the hip centre (under the
+  # capture plan the capture point ẏ/ω outward from the hip centre plus the stride's margin).
   def swing(i):
     leg, leg_d, ql = legs[i], legs_d[i], q_legs[i]
     out = _side(i)
     ref_x, ref_v = (hip[0], vel[0]) if hip_rel else (0.0, 0.0)
     x_des, vx_des = ctl._cubic(gs.swing_x0, gs.swing_v0, gs.x_end, gs.swing_time, gs.t)
-    y_des, vy_des = ctl._cubic(gs.swing_y0, gs.swing_vy0, gs.y_end, gs.swing_time, gs.t)
+    capture = _reachable(g, gains.k_capture * out * vel[1] / omega_lip + gs.y_end, out, legs[1 - i].ankle[1] - hip[1])
+    y_end = jnp.where(gains.capture_plan > 0, capture, gs.y_end)
+    y_des, vy_des = ctl._cubic(gs.swing_y0, gs.swing_vy0, y_end, gs.swing_time, gs.t)
     z_des, vz_des = ctl.swing_height(g, gains, gs, gains.descent_ramp)
     err = jnp.stack([ref_x + x_des, hip[1] + out * y_des, z_des]) - leg.ankle
     err_d = jnp.stack([ref_v + vx_des, vel[1] + out * vy_des, vz_des]) - leg_d.ankle

@@ -267,6 +267,7 @@ class Preset:
   speed_step: str | None = None
   initial_q: float | None = None
   frontal: str | None = None
+  frontal_plan: str | None = None
   push: str | None = None
 
   def options(self) -> dict:
@@ -326,6 +327,14 @@ PRESETS = {
     "s1_m2_3d": Preset("s1", 64, 100, robot="m2_3d", swing_time="0.3", ankle_control="on"),
     # ... and both planes learned from scratch: the frontal placement corrected by a second learner.
     "s1_m2_3d_frontal": Preset("s1", 64, 200, robot="m2_3d", swing_time="0.3", ankle_control="on", frontal="learned"),
+    # S2 and S3 on M2 in 3D, the frontal placement by formula under the capture plan (controller3d):
+    # the planar presets' layouts. Under the stride plan no learner of S2 or S3 walked 100 s (0 of
+    # 8 in every layout, exploration and controller change tried); under the capture plan 5 of 8
+    # within 100 trials (seeds 0-7; results/explorations/frontal_3d_exploration.json).
+    "s2_m2_3d": Preset("s2", 64, 300, robot="m2_3d", step_length="0.3", **FINE_CMAC, action_tile=(6, 21),
+                       frontal_plan="capture"),
+    "s3_m2_3d": Preset("s3", 64, 100, robot="m2_3d", step_length="0.25", **FINE_CMAC, action_tile=9,
+                       frontal_plan="capture"),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.
     "robustness_grid": Preset("s1", 16, 100, robot="spring_flamingo,m2", mass_scale="0.7:1.3:5",
                               length_scale="0.85:1.15:5", ankle_control="on"),

@@ -161,7 +161,7 @@ GAIN_LAWS = dict(
     lift=(0, 1), t_lift=(0, 0.5), v_descend=(0, 0.5), handover=(0, 0.5), b_ankle=(1, 0.5), k_toe=(0, 0),
     k_heel=(0, 0), k_foot=(1, 1), b_foot=(1, 1.5), cancel_swing_hip=(0, 0),
     k_roll=(1, 1), b_roll=(1, 1.5), b_ankle_roll=(1, 0.5), k_side=(0, 0), k_foot_roll=(1, 1), b_foot_roll=(1, 1.5),
-    step_width=(0, 0), k_capture=(0, 0), descent_ramp=(0, 0.5),
+    step_width=(0, 0), k_capture=(0, 0), descent_ramp=(0, 0.5), capture_plan=(0, 0), k_dcm=(0, 0),
     k_yaw=(1, 1), b_yaw=(1, 1.5), k_foot_yaw=(1, 1), b_foot_yaw=(1, 1.5))
 GAIN_LAW_NAMES = ("nominal", "scaled")
 

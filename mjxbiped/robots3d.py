@@ -68,6 +68,10 @@ class Gains3D(NamedTuple):
   step_width: float  # the frontal LIP placement's desired step width, at length scale 1 (m) ...
   k_capture: float  # ... and its gain on the predicted capture point's offset ẏ/ω (1: the LIP's)
   descent_ramp: float  # s over which the swing foot's descent reaches v_descend (`controller.swing_height`)
+  # The capture plan (`controller3d`; walk.Instance.frontal_plan): 1 re-aims the swing foot every
+  # control step at the capture point, 0 plans it once at stride start (the stride plan) ...
+  capture_plan: float
+  k_dcm: float  # ... and under it the stance ankle roll moves the CoP toward the DCM by this share of its offset
   # transverse plane
   k_yaw: float  # stance: rotational spring on body yaw (N m/rad) ...
   b_yaw: float  # ... and damper (N m s/rad)
@@ -116,7 +120,7 @@ class Robot3D(robots.Robot):
 M2_3D = Robot3D(
     name="m2_3d", gains=Gains3D(*robots.M2.gains, k_roll=1019.0, b_roll=56.0, b_ankle_roll=0.0, k_side=0.5,
                                 k_foot_roll=50.0, b_foot_roll=0.3,
-                                step_width=0.184, k_capture=1.0, descent_ramp=0.05, k_yaw=300.0, b_yaw=30.0, k_foot_yaw=50.0, b_foot_yaw=2.0),
+                                step_width=0.184, k_capture=1.0, descent_ramp=0.05, capture_plan=0.0, k_dcm=0.6, k_yaw=300.0, b_yaw=30.0, k_foot_yaw=50.0, b_foot_yaw=2.0),
     lip=(0.12, robots.M2.lip[1]),
     **{f.name: getattr(robots.M2, f.name) for f in dataclasses.fields(robots.Robot)
        if f.name not in ("name", "gains", "lip")},

@@ -27,6 +27,12 @@ PERTURB_DEFAULTS = dict(slope=0.0, push=0.0, lateral_push=0.0, push_phase=0.5, p
                         noise_seed=0, ground_height=0.0, ground_seed=0)
 
 
+# A 3D robot's lateral foot placement (controller3d): planned once at stride start by the LIP
+# prediction, or re-aimed every control step at the capture point (the stance ankle roll holding
+# the DCM), which a swing time learned per stride needs.
+FRONTAL_PLANS = ("stride", "capture")
+
+
 @dataclasses.dataclass(frozen=True)
 class Instance:
   robot: str = "spring_flamingo"
@@ -39,6 +45,7 @@ class Instance:
   ankle_control: bool = True
   ankle_gain: float | None = None  # B_a of eq. 4 (N s); None: the robot's (robots.Robot.gains)
   hip_spacing_scale: float = 1.0  # a 3D robot's hip spacing (and step width) × this
+  frontal_plan: str = "stride"  # a 3D robot's lateral foot placement (FRONTAL_PLANS, controller3d)
   # The controller's gains and the LIP heuristic's (a, b): the robot's own ("nominal", on every
   # variant) or carried to the variant's mass and lengths ("scaled", robots.GAIN_LAWS).
   gain_law: str = "nominal"
@@ -78,6 +85,8 @@ class Instance:
     d = dataclasses.asdict(self)
     if d["hip_spacing_scale"] == 1.0:
       del d["hip_spacing_scale"]
+    if d["frontal_plan"] == "stride":
+      del d["frontal_plan"]
     if d["gain_law"] == "nominal":
       del d["gain_law"]
     for name, default in PERTURB_DEFAULTS.items():
@@ -92,6 +101,8 @@ class Instance:
   def gains(self) -> robots.Gains:
     """The controller gains of this instance (its ankle gain, under its gain law)."""
     g = robots.ROBOTS[self.robot].gains._replace(b_ankle=float(self.ankle_gain))
+    if self.dims == 3:
+      g = g._replace(capture_plan=float(self.frontal_plan == "capture"))
     return robots.scaled_gains(g, self.mass_scale, self.length_scale) if self.gain_law == "scaled" else g
 
   def lip(self) -> tuple[float, float]:
@@ -130,6 +141,10 @@ class Instance:
     for name in ("push_stride", "noise_seed", "ground_seed"):
       if getattr(self, name) != int(getattr(self, name)) or getattr(self, name) < 0:
         raise ValueError(f"{name} must be a whole number >= 0, got {getattr(self, name)}")
+    if self.frontal_plan not in FRONTAL_PLANS:
+      raise ValueError(f"frontal_plan: unknown {self.frontal_plan!r}; known: {', '.join(FRONTAL_PLANS)}")
+    if self.frontal_plan != "stride" and self.dims == 2:
+      raise ValueError(f"frontal_plan: {self.robot!r} is planar (no frontal plane); a 3D robot's only")
     if self.lateral_push and self.dims == 2:
       raise ValueError(f"lateral_push: {self.robot!r} is planar (no sideways motion); a 3D robot's only")
     return self

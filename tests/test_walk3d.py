@@ -101,12 +101,14 @@ def test_mjx_step_matches_c(recorded):
 def walked():
   # The variant's hip spacing ×1.1: at ×1.2 with these masses and lengths the LIP heuristic's
   # 0.7 m/s gait falls (results/explorations/frontal_3d_exploration.json).
+  # The third: the capture plan (gains only: the same compiled batch).
   insts = [walk.Instance(robot="m2_3d"), walk.Instance(robot="m2_3d", mass_scale=1.15, length_scale=0.95,
-                                                        hip_spacing_scale=1.1)]
+                                                        hip_spacing_scale=1.1),
+           walk.Instance(robot="m2_3d", frontal_plan="capture")]
   return insts, *walk.run_heuristic(insts, DURATION, record_every=25)
 
 
-@pytest.mark.parametrize("k", [0, 1])
+@pytest.mark.parametrize("k", [0, 1, 2])
 def test_walks_in_3d(walked, k):
   insts, records, series = walked
   r = records[k]
@@ -123,13 +125,32 @@ def test_walks_in_3d(walked, k):
   assert np.ptp(q[series.time[k] > 1.0, 1]) < 0.3
 
 
-def test_c_mujoco_walks_like_mjx(walked):
-  """The same instance on C MuJoCo (float64 controller) walks as MJX does: mean speed within 5 %."""
+@pytest.mark.parametrize("k", [0, 2])
+def test_c_mujoco_walks_like_mjx(walked, k):
+  """The same instance on C MuJoCo (float64 controller) walks as MJX does: mean speed within 5 %,
+  under either frontal plan."""
   insts, records, _ = walked
-  c, _ = reference.walk_c(insts[0], DURATION)
+  c, _ = reference.walk_c(insts[k], DURATION)
   assert not c["fell"], c
-  assert c["mean_speed_mps"] == pytest.approx(records[0]["mean_speed_mps"], rel=0.05)
-  assert c["mean_hip_height_m"] == pytest.approx(records[0]["mean_hip_height_m"], abs=0.01)
+  assert c["mean_speed_mps"] == pytest.approx(records[k]["mean_speed_mps"], rel=0.05)
+  assert c["mean_hip_height_m"] == pytest.approx(records[k]["mean_hip_height_m"], abs=0.01)
+
+
+def test_capture_plan_ankle_moves_the_cop_toward_the_dcm():
+  """Under the capture plan the stance ankle roll's torque is −k_dcm M g ξ in single support (the
+  CoP shifted toward the DCM by k_dcm of its offset ξ), within ±K M g (foot width / 2), and
+  the stride plan's −B ẏ in double support; the stride plan ignores ξ."""
+  capture, stride = (walk.Instance(robot="m2_3d", frontal_plan=p) for p in ("capture", "stride"))
+  g = robots.geometry(robots.get_robot(*capture.variant))
+  gains = capture.gains()
+  weight = float(g.total_mass) * 9.81
+  bound = gains.k_side * weight * float(g.half_width)
+  torque = lambda gains, xi, single: float(c3.lateral_ankle_torque(g, gains, 0.1, xi, single))
+  assert torque(gains, 0.01, True) == pytest.approx(-gains.k_dcm * weight * 0.01, rel=1e-5)
+  assert torque(gains, -0.01, True) == pytest.approx(gains.k_dcm * weight * 0.01, rel=1e-5)
+  assert torque(gains, 0.2, True) == pytest.approx(-bound, rel=1e-5)
+  assert torque(gains, 0.01, False) == pytest.approx(-gains.b_ankle_roll * 0.1, abs=1e-6)
+  assert torque(stride.gains(), 0.01, True) == pytest.approx(-stride.gains().b_ankle_roll * 0.1, abs=1e-6)
 
 
 def test_planar_and_3d_robots_refused_in_one_batch():
@@ -137,6 +158,10 @@ def test_planar_and_3d_robots_refused_in_one_batch():
     walk.build_batch([walk.Instance(robot="m2"), walk.Instance(robot="m2_3d")])
   with pytest.raises(ValueError, match="3D robot only"):
     walk.Instance(robot="m2", hip_spacing_scale=1.1).validate()
+  with pytest.raises(ValueError, match="frontal_plan: 'm2' is planar"):
+    walk.Instance(robot="m2", frontal_plan="capture").validate()
+  with pytest.raises(ValueError, match="frontal_plan: unknown 'icp'"):
+    walk.Instance(robot="m2_3d", frontal_plan="icp").validate()
   with pytest.raises(ValueError, match="feet collide"):
     walk.Instance(robot="m2_3d", hip_spacing_scale=0.5).validate()
 
