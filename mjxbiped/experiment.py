@@ -327,10 +327,11 @@ PRESETS = {
     "s1_m2_3d": Preset("s1", 64, 100, robot="m2_3d", swing_time="0.3", ankle_control="on"),
     # ... and both planes learned from scratch: the frontal placement corrected by a second learner.
     "s1_m2_3d_frontal": Preset("s1", 64, 200, robot="m2_3d", swing_time="0.3", ankle_control="on", frontal="learned"),
-    # S2 and S3 on M2 in 3D, the frontal placement by formula under the capture plan (controller3d):
-    # the planar presets' layouts. Under the stride plan no learner of S2 or S3 walked 100 s (0 of
-    # 8 in every layout, exploration and controller change tried); under the capture plan 5 of 8
-    # within 100 trials (seeds 0-7; results/explorations/frontal_3d_exploration.json).
+    # S2 and S3 on M2 in 3D, the frontal placement by formula under the capture plan (controller3d),
+    # the planar presets' layouts. Under the stride plan no S2 or S3 learner walked 100 s (0 of 8
+    # in every layout, exploration and controller change tried); under the capture plan 5 of 8 S2
+    # learners did within 100 trials, and still none of S3's (every trial over within 1.1 s, most
+    # falling backward and sideways; seeds 0-7; results/explorations/frontal_3d_exploration.json).
     "s2_m2_3d": Preset("s2", 64, 300, robot="m2_3d", step_length="0.3", **FINE_CMAC, action_tile=(6, 21),
                        frontal_plan="capture"),
     "s3_m2_3d": Preset("s3", 64, 100, robot="m2_3d", step_length="0.25", **FINE_CMAC, action_tile=9,
