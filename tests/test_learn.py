@@ -183,9 +183,9 @@ def test_stride_log(trained):
 def test_summary_records(trained, tmp_path):
   ln, info, _ = trained
   records = experiment.summary(CFG, WHO, ln, info["dt"])
-  # A 3D robot's hip spacing, a gain law other than the nominal one and disturbances: not in
-  # these records (left out at their defaults).
-  swept = [n for n in cli.SWEPT if n not in ("hip_spacing_scale", "gain_law", *walk.PERTURB_DEFAULTS)]
+  # A 3D robot's hip spacing and frontal plan, a gain law other than the nominal one and
+  # disturbances: not in these records (left out at their defaults).
+  swept = [n for n in cli.SWEPT if n not in ("hip_spacing_scale", "frontal_plan", "gain_law", *walk.PERTURB_DEFAULTS)]
   fields = {"learner", "seed", "condition", "implementation", *swept, "trials_to_target",
             "success", "done", "trials_run", "max_trials", "fell", "walked_s", "distance_m", "mean_speed_mps",
             "mean_hip_height_m", "steps", "mean_step_length_m", "sim_s", "cause", "trial_causes"}
