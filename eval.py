@@ -94,6 +94,9 @@ def plot_walk(one, inst, out, param_label, what, k):
   fell before its first recorded sample leaves nothing to draw: a one-line note instead (and
   no plots of an earlier run left in `out`)."""
   g = cli.geometry_of(inst)
+  alive = np.asarray(one.alive, bool)
+  if not alive.all():  # the series ends at the fall: a fallen walk can diverge and restart (time from 0)
+    one = jax.tree.map(lambda x: np.asarray(x)[:int(np.argmin(alive)) + 1], one)
   frontal = []
   if inst.dims == 3:  # the frontal plane's figure, and the paper's of the sagittal plane from its projection
     ts = np.asarray(one.time, np.float64)

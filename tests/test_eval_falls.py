@@ -65,6 +65,17 @@ def test_plot_walk_draws_what_was_walked(tmp_path, capsys, fail_at):
     assert all((tmp_path / name).read_bytes().startswith(PNG) for name in written)
 
 
+def test_plot_walk_ends_at_the_fall(tmp_path, monkeypatch):
+  """A fallen walk that diverged and restarted (its time from 0 again) is drawn to its fall."""
+  rec = record(40)
+  rec = rec._replace(time=np.where(np.arange(60) < 50, rec.time, rec.time - rec.time[50]))
+  drawn = []
+  draw = plots.time_series
+  monkeypatch.setattr(plots, "time_series", lambda r, *a, **k: drawn.append(np.asarray(r.time)) or draw(r, *a, **k))
+  eval_cli.plot_walk(rec, walk.Instance(), tmp_path, "u", "instance 3: test", 3)
+  assert len(drawn) == 2 and all(np.all(np.diff(t) > 0) and t[-1] == rec.time[40] for t in drawn)
+
+
 def test_heatmap_of_a_grid_where_nothing_walks(tmp_path):
   # Mean speed of those walking is NaN in every cell when every learner fell.
   path = plots.heatmap(np.full((2, 3), np.nan), [0.8, 1.0, 1.2], [0.9, 1.1], tmp_path / "h.png",
