@@ -330,10 +330,14 @@ PRESETS = {
     # S2 and S3 on M2 in 3D, the frontal placement by formula under the capture plan (controller3d),
     # the planar presets' layouts. Under the stride plan no S2 or S3 learner walked 100 s (0 of 8
     # in every layout, exploration and controller change tried); under the capture plan 5 of 8 S2
-    # learners did within 100 trials, and still none of S3's (every trial over within 1.1 s, most
+    # learners did within 100 trials, and still none of S3's (every trial over within 1.2 s, most
     # falling backward and sideways; seeds 0-7; results/explorations/frontal_3d_exploration.json).
+    # S2's untried actions at Q -0.2 (as s3_speed's): a tried swing time that walked a while is
+    # kept rather than every untried one tried, where the 3D robot's shortest swings lift its
+    # stance foot (7 of 8 and 5 of 8 within 100 trials on seeds 0-7 and 8-15; -0.1: 4/8, -0.3: 3/8
+    # on 0-7; ibid., key initial_q_3d).
     "s2_m2_3d": Preset("s2", 64, 300, robot="m2_3d", step_length="0.3", **FINE_CMAC, action_tile=(6, 21),
-                       frontal_plan="capture"),
+                       frontal_plan="capture", initial_q=-0.2),
     "s3_m2_3d": Preset("s3", 64, 100, robot="m2_3d", step_length="0.25", **FINE_CMAC, action_tile=9,
                        frontal_plan="capture"),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.
