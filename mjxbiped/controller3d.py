@@ -102,8 +102,7 @@ def start_sway(g: Geometry3D, gains: Gains3D, task: ctl.Task):
   the linear inverted pendulum's in a periodic gait of half step width w/2 and stride time T,
   (w/2) ω tanh(ωT/2), so the first stride's sway is a steady one rather than a fall sideways
   off the stance foot from feet set a hip spacing apart."""
-  omega = jnp.sqrt(kin.G / g.hip_height)
-  period = task.swing_time + gains.lift / gains.v_descend + gains.handover
+  omega, period = kin.lip_omega(g.hip_height), policies.horizon(gains, task.swing_time)
   return g.step_width / 2 * omega * jnp.tanh(omega * period / 2)
 
 
@@ -274,7 +273,7 @@ def _torques(g, gains, task, gs, qpos, qvel, legs, legs_d, hip_rel):
   m_roll = -gains.k_roll * roll - gains.b_roll * omega[0]
   m_yaw = -gains.k_yaw * yaw - gains.b_yaw * omega[2]
   tau_pitch = ctl.ankle_torque(g, gains, task, vel[0])
-  omega_lip = jnp.sqrt(kin.G / g.hip_height)
+  omega_lip = kin.lip_omega(g.hip_height)
 
   def stance(i):
     leg, leg_d, ql = legs[i], legs_d[i], q_legs[i]

@@ -27,11 +27,16 @@ class LipParams(NamedTuple):
   desired_speed: jax.Array
 
 
+def horizon(gains: Gains, swing_time):
+  """The LIP's predicted time from stride start to touch-down: the swing, the descent from the
+  lift height at the descent speed, and the handover (s)."""
+  return swing_time + gains.lift / gains.v_descend + gains.handover
+
+
 def lip_params(g: Geometry, gains: Gains, task: Task, coeffs) -> LipParams:
   """Policy parameters for one instance; `coeffs` = (a, b), the robot's `Robot.lip`."""
-  return LipParams(a=coeffs[0], b=coeffs[1], omega=jnp.sqrt(kin.G / g.hip_height),
-                   horizon=task.swing_time + gains.lift / gains.v_descend + gains.handover,
-                   desired_speed=task.desired_speed)
+  return LipParams(a=coeffs[0], b=coeffs[1], omega=kin.lip_omega(g.hip_height),
+                   horizon=horizon(gains, task.swing_time), desired_speed=task.desired_speed)
 
 
 def lip_foot_placement(p: LipParams, obs: StrideObs) -> jax.Array:
@@ -54,10 +59,9 @@ def lateral_params(g, gains, swing_time) -> LateralParams:
   periodic gait of stride time T the hip centre stays half a step width w/2 from each stance
   foot, and the LIP meets the next foot with ẏ/ω = (w/2) tanh(ωT/2): the foot lands
   b = (w/2)(1 − tanh(ωT/2)) outside the capture point. T is the sagittal LIP's horizon."""
-  omega = jnp.sqrt(kin.G / g.hip_height)
-  horizon = swing_time + gains.lift / gains.v_descend + gains.handover
-  return LateralParams(omega=omega, horizon=horizon, gain=gains.k_capture,
-                       offset=g.step_width / 2 * (1 - jnp.tanh(omega * horizon / 2)))
+  omega, t = kin.lip_omega(g.hip_height), horizon(gains, swing_time)
+  return LateralParams(omega=omega, horizon=t, gain=gains.k_capture,
+                       offset=g.step_width / 2 * (1 - jnp.tanh(omega * t / 2)))
 
 
 def lateral_placement(p: LateralParams, obs) -> jax.Array:
