@@ -335,9 +335,11 @@ PRESETS = {
     # S2's untried actions at Q -0.2 (as s3_speed's): a tried swing time that walked a while is
     # kept rather than every untried one tried, where the 3D robot's shortest swings lift its
     # stance foot (7 of 8 and 5 of 8 within 100 trials on seeds 0-7 and 8-15; -0.1: 4/8, -0.3: 3/8
-    # on 0-7; ibid., key initial_q_3d).
-    "s2_m2_3d": Preset("s2", 64, 300, robot="m2_3d", step_length="0.3", **FINE_CMAC, action_tile=(6, 21),
-                       frontal_plan="capture", initial_q=-0.2),
+    # on 0-7; ibid., key initial_q_3d). And 64 tilings of the fine layout's widths, twice the
+    # planar presets' resolution at the same breadth of generalization: 27 of 32 within 100
+    # trials on seeds 0-31 against 19 of 32 with 32 tilings (ibid., key s2_3d_learner).
+    "s2_m2_3d": Preset("s2", 64, 300, robot="m2_3d", step_length="0.3", tile_widths=FINE_CMAC["tile_widths"],
+                       tilings=64, action_tile=(6, 21), frontal_plan="capture", initial_q=-0.2),
     "s3_m2_3d": Preset("s3", 64, 100, robot="m2_3d", step_length="0.25", **FINE_CMAC, action_tile=9,
                        frontal_plan="capture"),
     # S1 learned from scratch on every variant of a mass × length grid, both robots.
