@@ -337,7 +337,8 @@ PRESETS = {
     # stance foot (7 of 8 and 5 of 8 within 100 trials on seeds 0-7 and 8-15; -0.1: 4/8, -0.3: 3/8
     # on 0-7; ibid., key initial_q_3d). And 64 tilings of the fine layout's widths, twice the
     # planar presets' resolution at the same breadth of generalization: 27 of 32 within 100
-    # trials on seeds 0-31 against 19 of 32 with 32 tilings (ibid., key s2_3d_learner).
+    # trials on seeds 0-31 against 19 of 32 with 32 tilings (ibid., key s2_3d_learner); on
+    # seeds 60000-60063, 44 of 64 against 40 (results/m2_3d).
     "s2_m2_3d": Preset("s2", 64, 300, robot="m2_3d", step_length="0.3", tile_widths=FINE_CMAC["tile_widths"],
                        tilings=64, action_tile=(6, 21), frontal_plan="capture", initial_q=-0.2),
     "s3_m2_3d": Preset("s3", 64, 100, robot="m2_3d", step_length="0.25", **FINE_CMAC, action_tile=9,
