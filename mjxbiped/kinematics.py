@@ -20,10 +20,10 @@ from mjxbiped.robots import CONTACT_RADIUS, Geometry
 G = 9.81
 
 
-
 def lip_omega(hip_height):
   """ω = sqrt(g / z) of the linear inverted pendulum at hip height z (1/s)."""
   return jnp.sqrt(G / hip_height)
+
 
 def rot(phi, a, c):
   """Point (a, c) of a link at world angle `phi`, in world axes relative to its joint."""
