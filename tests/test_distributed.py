@@ -13,10 +13,10 @@ import sys
 import time
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-# Limp-ankle learners fall within seconds: the run is ~24 s simulated in 1-s chunks, each checkpointed,
+# Limp-ankle learners fall within seconds: the run is ~26 s simulated in 2-s chunks, each checkpointed,
 # long enough to kill mid-run (the walking ankle's learners would add 80 s of 100-s trials).
 ARGS = ["--preset", "default", "--num-seeds", "4", "--ankle-control", "off", "--max-trials", "12", "--frozen-walk", "off",
-        "--chunk-seconds", "1", "--checkpoint-every", "1"]
+        "--chunk-seconds", "2", "--checkpoint-every", "1"]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
 
 

@@ -1,6 +1,8 @@
 """The 3D biped's model and kinematics against C MuJoCo (float64): forward kinematics, link and
 whole-body centres of mass, velocities, joint axes, the stance Jacobian and leg gravity."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -118,25 +120,31 @@ def test_stance_jacobian_keeps_the_foot_still(variant):
         assert_allclose(vel, 0.0, atol=1e-10)
 
 
+@functools.partial(jax.jit, static_argnums=(2, 3))
+@functools.partial(jax.vmap, in_axes=(None, 0, None, None))
+def _leg_forces(g, q, i, side):
+  """(swing_gravity, stance_gravity, the potential's central differences) of leg i at states q:
+  one program per leg for every state and variant (op by op they took most of a minute)."""
+  foot, ql = k3.legs(g, q)[i].foot, q[LEGS[i][1]]
+  def potential(ql):  # thigh and shin as the body moves over the held foot
+    p, r = k3._body_from_foot(g, side, foot, ql)
+    leg_w = k3.to_world(k3.leg_in_body(g, side, ql), p, r)
+    return k3.G * (g.masses[1] * leg_w.thigh_com[2] + g.masses[2] * leg_w.shin_com[2])
+  fd = jax.vmap(lambda e: (potential(ql + e) - potential(ql - e)) / 2e-6)(jnp.eye(6) * 1e-6)
+  return k3.swing_gravity(g, side, k3.quat_mat(q[3:7]), ql), k3.stance_gravity(g, side, foot, ql), fd
+
+
 def test_leg_gravity(variant):
   """swing_gravity is MuJoCo's gravity force on a leg's joints (qfrc_bias at rest); stance_gravity
   the same for a stance leg's thigh and shin, its foot held (their potential energy's gradient)."""
   m, g = variant
+  q = np.stack([q for q, _ in _states(m, 3)])
+  bias = np.stack([_data(m, s, np.zeros(m.nv)).qfrc_bias for s in q])
   with jax.enable_x64(True):
-    for q, _ in _states(m, 3):
-      d = _data(m, q, np.zeros(m.nv))
-      r_body = k3.quat_mat(jnp.asarray(q[3:7]))
-      legs = k3.legs(g, jnp.asarray(q))
-      for i, (side, (leg, qs, vs)) in enumerate(zip(k3.SIDES, LEGS)):
-        assert_allclose(k3.swing_gravity(g, side, r_body, jnp.asarray(q[qs])), d.qfrc_bias[vs], atol=1e-10)
-        # Stance: the potential of thigh and shin as the body moves over the held foot.
-        def potential(ql, i=i, side=side):
-          p, r = k3._body_from_foot(g, side, legs[i].foot, ql)
-          leg_w = k3.to_world(k3.leg_in_body(g, side, ql), p, r)
-          return k3.G * (g.masses[1] * leg_w.thigh_com[2] + g.masses[2] * leg_w.shin_com[2])
-        fd = np.array([(potential(jnp.asarray(q[qs]) + e) - potential(jnp.asarray(q[qs]) - e)) / 2e-6
-                       for e in np.eye(6) * 1e-6])
-        assert_allclose(k3.stance_gravity(g, side, legs[i].foot, jnp.asarray(q[qs])), fd, atol=1e-6)
+    for i, (side, (_, _, vs)) in enumerate(zip(k3.SIDES, LEGS)):
+      swing, stance, fd = _leg_forces(g, jnp.asarray(q), i, side)
+      assert_allclose(swing, bias[:, vs], atol=1e-10)
+      assert_allclose(stance, fd, atol=1e-6)
 
 
 def test_rpy_round_trip():

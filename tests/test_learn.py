@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import train
-from mjxbiped import agent, cli, experiment, learn, replay, rollout, stats, walk
+from mjxbiped import agent, cli, experiment, learn, replay, rollout, sharding, stats, walk
 
 TARGET_S = 5.0
 CFG = learn.Config(implementation="s1", max_trials=12, target_s=TARGET_S)
@@ -54,6 +54,12 @@ def run_recorded(cfg, who):
     mp.setattr(learn, "batch_fns", batch_fns)
     ln, info = experiment.run(cfg, who, chunk_s=CHUNK_S)
   return ln, info, rec
+
+
+def as_run_put(ln):
+  """The batch on the run's one-device mesh, as `experiment.run` puts it: the chunk program the
+  run compiled serves it (a batch placed otherwise compiles another)."""
+  return sharding.put(jax.device_put(ln, may_alias=False), sharding.mesh(1))  # a copy: the chunk donates it
 
 
 @pytest.fixture(scope="module")
@@ -146,7 +152,7 @@ def test_done_learners_stop_counting(trained):
       for name in s:
         np.testing.assert_array_equal(s[name][k], snaps[i][name][k], err_msg=f"learner {k}: {name}")
   # And one more chunk after the run changes nothing for any of them.
-  more = frozen_view(rec["advance"](*rec["args"], jax.device_put(ln)))
+  more = frozen_view(rec["advance"](*rec["args"], as_run_put(ln)))
   for name, v in frozen_view(ln).items():
     np.testing.assert_array_equal(more[name], v, err_msg=name)
 
@@ -162,7 +168,7 @@ def test_cmac_tables_updated_in_place(trained):
   # twice per physics step (half the throughput with 32 tilings); the chunk must scatter
   # its updates in place.
   ln, _, rec = trained
-  hlo = rec["advance"].lower(*rec["args"], ln).compile().as_text()
+  hlo = rec["advance"].lower(*rec["args"], as_run_put(ln)).compile().as_text()
   assert "scatter" in hlo
   assert table_copies(hlo, ln.agent.weights.shape) == []
 
