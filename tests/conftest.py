@@ -15,3 +15,10 @@ os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
 def pytest_sessionfinish(session, exitstatus):
   if not hasattr(session.config, "workerinput"):  # the controller, once every worker is done
     shutil.rmtree(CACHE, ignore_errors=True)
+
+
+def pytest_collection_modifyitems(items):
+  """test_learn first. worksteal gives each worker a contiguous half of the collection and
+  later moves the tail of a busy worker's queue to an idle one; a module cut there builds its
+  module fixtures on both workers, and test_learn's (the frozen target's runs) cost the most."""
+  items.sort(key=lambda item: item.module.__name__.rpartition(".")[2] != "test_learn")

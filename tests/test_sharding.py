@@ -29,7 +29,7 @@ for n in (1, 4):
 m = sharding.mesh(4)
 env, ln, dt = experiment.setup(cfg, who.padded(8))
 args = sharding.put((env, ln), m)
-_, advance = learn.batch_fns(cfg, 10)
+_, advance = learn.batch_fns(cfg, round(1.0 / dt))  # the run's chunk program: no new compile
 hlo = advance.lower(*args).compile().as_text()
 out["collectives"] = sum(len(re.findall(k, hlo)) for k in ("all-gather", "all-reduce", "collective-permute", "all-to-all"))
 out["shards"] = len(args[1].trial.addressable_shards)
