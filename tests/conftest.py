@@ -17,8 +17,13 @@ def pytest_sessionfinish(session, exitstatus):
     shutil.rmtree(CACHE, ignore_errors=True)
 
 
+# First in the collection, in this order. worksteal gives each worker a contiguous half of the
+# collection and later moves the tail of a busy worker's queue to an idle one: a module cut there
+# builds its module fixtures on both workers (test_learn's, the frozen target's runs, cost the
+# most), and a long test moved there ends the suite alone (test_distributed, the longest).
+FIRST = ("test_learn", "test_distributed")
+
+
 def pytest_collection_modifyitems(items):
-  """test_learn first. worksteal gives each worker a contiguous half of the collection and
-  later moves the tail of a busy worker's queue to an idle one; a module cut there builds its
-  module fixtures on both workers, and test_learn's (the frozen target's runs) cost the most."""
-  items.sort(key=lambda item: item.module.__name__.rpartition(".")[2] != "test_learn")
+  rank = {name: i for i, name in enumerate(FIRST)}
+  items.sort(key=lambda item: rank.get(item.module.__name__.rpartition(".")[2], len(FIRST)))
