@@ -22,14 +22,15 @@ from mjxbiped import experiment, learn, sharding, walk
 cfg = learn.Config(implementation="s1", max_trials=4, target_s=3.0)
 who = experiment.Learners.grid([walk.Instance(), walk.Instance(mass_scale=1.1, ankle_control=False)], num_seeds=3)
 out = {"devices": len(jax.devices())}
+chunk_s = 1.0
 for n in (1, 4):
-  ln, info = experiment.run(cfg, who, chunk_s=1.0, devices=n)
+  ln, info = experiment.run(cfg, who, chunk_s=chunk_s, devices=n)
   out[n] = dict(summary=experiment.summary(cfg, who, ln, info["dt"]), batch=info["batch"],
                 curves=np.nan_to_num(ln.curve, nan=-1).tolist(), weights=float(np.abs(ln.agent.weights).sum()))
 m = sharding.mesh(4)
 env, ln, dt = experiment.setup(cfg, who.padded(8))
 args = sharding.put((env, ln), m)
-_, advance = learn.batch_fns(cfg, round(1.0 / dt))  # the run's chunk program: no new compile
+_, advance = learn.batch_fns(cfg, round(chunk_s / dt))  # the run's chunk program: no new compile
 hlo = advance.lower(*args).compile().as_text()
 out["collectives"] = sum(len(re.findall(k, hlo)) for k in ("all-gather", "all-reduce", "collective-permute", "all-to-all"))
 out["shards"] = len(args[1].trial.addressable_shards)
